@@ -11,6 +11,9 @@ every place where the curve
 - exceeds an acceleration limit                                         kind "acceleration"
 - has a velocity discontinuity at a keyframe (a broken tangent, or a
   start/stop that is not at rest)                                       kind "velocity_jump"
+- exceeds a jerk limit (a cubic's jerk is constant on each segment)     kind "jerk"
+- jumps in acceleration by more than a bound at a knot where the
+  velocity is continuous (and at a start or stop from rest)             kind "acceleration_jump"
 
 The :class:`CheckReport` is array-backed: one row per violation in numpy columns; Python
 objects are made only when someone iterates over ``report.violations``.  Repairs are in
@@ -33,11 +36,13 @@ if TYPE_CHECKING:
     from trajgen.robot import Robot
 
 #: Every kind a violation can have, in report order.
-VIOLATION_KINDS = ("bracket", "position", "velocity", "acceleration", "velocity_jump")
+VIOLATION_KINDS = ("bracket", "position", "velocity", "acceleration", "velocity_jump",
+                   "jerk", "acceleration_jump")
 #: Kinds that make a trajectory unsafe to stream: the robot would leave its envelope, or
 #: (a velocity jump) be asked for an unbounded acceleration.  Bracket overshoot is a
 #: shape finding: reported, repairable, but inside the limits it is safe to run.
-HARD_KINDS = ("position", "velocity", "acceleration", "velocity_jump")
+HARD_KINDS = ("position", "velocity", "acceleration", "velocity_jump", "jerk",
+              "acceleration_jump")
 _KIND_CODE = {k: i for i, k in enumerate(VIOLATION_KINDS)}
 
 #: Segments above which limits (J,) are tiled to the grid before comparing.
@@ -171,13 +176,13 @@ class CheckReport:
         lines = [self.summary()]
         if self.ok:
             return lines[0]
-        header = f"{'kind':<14}{'joint':<16}{'seg':>5}{'time s':>10}{'value':>12}" \
+        header = f"{'kind':<18}{'joint':<16}{'seg':>5}{'time s':>10}{'value':>12}" \
                  f"{'bound':>12}{'excess':>12}"
         lines += [header, "-" * len(header)]
         rows = sorted(self, key=lambda v: (VIOLATION_KINDS.index(v.kind), -v.excess))
         for v in rows[:limit] if limit else rows:
             name = v.joint_name or str(v.joint)
-            lines.append(f"{v.kind:<14}{name:<16}{v.segment:>5}{v.time:>10.4f}"
+            lines.append(f"{v.kind:<18}{name:<16}{v.segment:>5}{v.time:>10.4f}"
                          f"{v.value:>12.5g}{v.bound:>12.5g}{v.excess:>12.3g}")
         if limit and len(rows) > limit:
             lines.append(f"... and {len(rows) - limit} more")
@@ -217,6 +222,26 @@ def _positive_per_joint(value, n_joints, name):
     return a
 
 
+def _optional_per_joint(value, n_joints, name, *, zero_ok=False):
+    """None, or a bound per joint (J,) from a scalar or (J,): positive (>= 0 where
+    ``zero_ok``), +inf meaning that joint is not bounded; NaN is refused."""
+    if value is None:
+        return None
+    a = real_array(value, name, finite=False)
+    if a.ndim == 0:
+        a = np.full(n_joints, float(a))
+    if a.shape != (n_joints,):
+        raise InputError("must be a scalar or one value per joint", key=name,
+                         value=a.shape, expected=f"({n_joints},)")
+    bad = np.isnan(a) | ((a < 0) if zero_ok else (a <= 0))
+    if bad.any():
+        j = int(np.flatnonzero(bad)[0])
+        raise InputError("limits must be numbers " + (">= 0" if zero_ok else "> 0"),
+                         key=f"{name}[{j}]", value=float(a[j]),
+                         expected=("a number >= 0" if zero_ok else "a number > 0")
+                         + " (inf: this joint is not bounded)")
+    return a
+
 
 class _Rows:
     """Accumulates violation columns, one part per call that found something."""
@@ -248,11 +273,16 @@ class _Rows:
 
 def check_trajectory(traj: PiecewiseCubic, lower=None, upper=None, max_velocity=None,
                     max_acceleration=None, *, tolerance: float = 1e-9,
-                    brackets: bool = True, from_rest: bool = False) -> CheckReport:
-    """Exact bracket, limit and velocity-jump analysis of a trajectory.
+                    brackets: bool = True, from_rest: bool = False, max_jerk=None,
+                    max_acceleration_jump=None) -> CheckReport:
+    """Exact bracket, limit, velocity-jump, jerk and acceleration-jump analysis.
 
     lower, upper: joint position limits, scalar or (J,), rad.  max_velocity (rad/s) and
-    max_acceleration (rad/s^2): scalar or (J,), applied to |value|.  tolerance: how far
+    max_acceleration (rad/s^2): scalar or (J,), applied to |value|.  max_jerk (rad/s^3,
+    > 0) bounds |jerk| on every segment; max_acceleration_jump (rad/s^2, >= 0) bounds
+    |a_leaving - a_arriving| at every knot where the velocity is continuous, and at the
+    ends from rest (arriving from / leaving into zero acceleration); both scalar or (J,),
+    inf for a joint left unbounded.  tolerance: how far
     (rad) the curve may leave a keyframe bracket before it counts as overshoot.
     Limits that are None are not checked.  from_rest: the curve is played once from rest
     to rest, as a robot does, so a periodic curve's non-zero start and end velocities
@@ -267,6 +297,9 @@ def check_trajectory(traj: PiecewiseCubic, lower=None, upper=None, max_velocity=
     upper = _per_joint(upper, J, "upper")
     vmax = _positive_per_joint(max_velocity, J, "max_velocity")
     amax = _positive_per_joint(max_acceleration, J, "max_acceleration")
+    jmax = _optional_per_joint(max_jerk, J, "max_jerk")
+    jump = _optional_per_joint(max_acceleration_jump, J, "max_acceleration_jump",
+                               zero_ok=True)
     if lower is not None and upper is not None and np.any(lower >= upper):
         j = int(np.flatnonzero(lower >= upper)[0])
         raise InputError("lower limit must be below the upper limit", key=f"lower[{j}]",
@@ -290,6 +323,12 @@ def check_trajectory(traj: PiecewiseCubic, lower=None, upper=None, max_velocity=
         _limit_rows(traj, rows, "acceleration", 2, amax, -amax)
     checked.append("velocity_jump")
     _velocity_jumps(traj, rows, from_rest or not traj.periodic)
+    if jmax is not None:
+        checked.append("jerk")
+        _jerk_rows(traj, rows, jmax)
+    if jump is not None:
+        checked.append("acceleration_jump")
+        _acceleration_jumps(traj, rows, jump, from_rest or not traj.periodic)
     return CheckReport(rows.columns(), traj.joint_names, J, S, checked)
 
 
@@ -421,6 +460,84 @@ def limit_stretch(traj: PiecewiseCubic, max_velocity, max_acceleration) -> float
     return ratio
 
 
+def _jerk_rows(traj, rows, jmax):
+    """Jerk 6 c3 is constant on a segment: a row where |jerk| passes jmax (J,) (inf: not
+    bounded), at the segment's start."""
+    jerk = traj.planes(3)[0]                                          # (S, J)
+    over = np.abs(jerk) > jmax + LIMIT_SLACK
+    if not over.any():
+        return
+    seg, joint = np.nonzero(over)
+    value = jerk[seg, joint]
+    rows.add_rows("jerk", seg, joint, traj.times.take(seg), value,
+                  np.copysign(jmax.take(joint), value))
+
+
+def knot_accelerations(traj: PiecewiseCubic) -> tuple[np.ndarray, np.ndarray]:
+    """(arriving, leaving) acceleration (K - 2, J) at each inner knot, rad/s^2: the end of
+    the segment before and the start of the segment after."""
+    traj = as_trajectory(traj)
+    return traj.segment_ends(2)[:-1], traj.planes(2)[0, 1:]
+
+
+def _inner_velocity_jumps(traj) -> np.ndarray:
+    """(K - 2, J) True at each inner knot and joint where the velocity jumps (by the
+    rounding allowance of :func:`_velocity_jumps`)."""
+    K = traj.times.size
+    if traj.continuous_velocity or K < 3:
+        return np.zeros((max(K - 2, 0), traj.n_joints), dtype=bool)
+    d1, h = traj.planes(1), traj.segment_durations
+    terms = np.abs(d1[0]) + h * (np.abs(d1[1]) + h * np.abs(d1[2]))
+    arrive, leave = traj.segment_ends(1)[:-1], d1[0, 1:]
+    scale = np.maximum(1.0 + np.maximum(np.abs(arrive), np.abs(leave)), 1.0 + terms[:-1])
+    return np.abs(leave - arrive) > 1e-9 * scale
+
+
+def _acceleration_jumps(traj, rows, bound, from_rest):
+    """Acceleration jumps |a_leaving - a_arriving| above ``bound`` (J,) at every knot
+    where the velocity is continuous: value = |jump|, bound = the bound.  from_rest: the
+    start leaves and the end arrives at zero acceleration (where the velocity is at rest
+    there; elsewhere that is a velocity jump already); a periodic curve also wraps."""
+    t, K, J = traj.times, traj.times.size, traj.n_joints
+    d2, h = traj.planes(2), traj.segment_durations
+    # An arriving acceleration is 2 c2 + 6 c3 h: its rounding grows with those terms.
+    terms = np.abs(d2[0]) + h * np.abs(d2[1])                       # (S, J)
+    ends = traj.segment_ends(2)                                     # (S, J) arriving
+    slack = LIMIT_SLACK + 1e-12 * (1.0 + terms)
+
+    def report(knot, seg, jump, allowance, ok):
+        over = ok & (np.abs(jump) > bound + allowance)
+        joint = np.flatnonzero(over)
+        if joint.size:
+            rows.add_rows("acceleration_jump", np.full(joint.size, seg), joint,
+                          np.full(joint.size, t[knot]), np.abs(jump[joint]),
+                          bound[joint])
+
+    v_start = traj.planes(1)[0, 0]
+    v_end = traj.segment_ends(1)[-1]
+    rest_start = np.abs(v_start) <= 1e-9 * (1.0 + np.abs(v_start))
+    rest_end = np.abs(v_end) <= 1e-9 * (1.0 + np.abs(v_end))
+    if from_rest:
+        report(0, 0, d2[0, 0], slack[0], rest_start)
+        report(K - 1, K - 2, ends[-1], slack[-1], rest_end)
+    if traj.periodic:
+        report(0, 0, d2[0, 0] - ends[-1], np.maximum(slack[0], slack[-1]),
+               np.abs(v_start - v_end) <= 1e-9 * (1.0 + np.abs(v_start) + np.abs(v_end)))
+    if K < 3:
+        return
+    arrive, leave = knot_accelerations(traj)
+    jump = leave - arrive                                           # (K - 2, J)
+    allowance = np.maximum(slack[:-1], slack[1:])
+    over = ~_inner_velocity_jumps(traj) & (np.abs(jump) > bound + allowance)
+    idx = np.flatnonzero(over)
+    if not idx.size:
+        return
+    knot = idx // J
+    joint = idx - knot * J
+    rows.add_rows("acceleration_jump", knot + 1, joint, t.take(knot + 1),
+                  np.abs(jump.reshape(-1).take(idx)), bound.take(joint))
+
+
 def _velocity_jumps(traj, rows, from_rest):
     """Velocity discontinuities: value = velocity leaving, bound = velocity arriving.
 
@@ -475,10 +592,13 @@ check_overshoot = check_trajectory
 
 
 def check_robot(traj: PiecewiseCubic, robot: Robot, **kwargs: Any) -> CheckReport:
-    """:func:`check_trajectory` with a robot config's limits."""
+    """:func:`check_trajectory` with a robot config's limits (its jerk limits and
+    acceleration-jump bounds too, where its joints give them)."""
     limits = ("lower", "upper", "max_velocity", "max_acceleration")
     if not all(hasattr(robot, name) for name in limits):
         raise InputError("expected a Robot", key="robot", value=type(robot).__name__,
                          expected="a trajgen.Robot (load_robot)")
+    kwargs.setdefault("max_jerk", getattr(robot, "max_jerk", None))
+    kwargs.setdefault("max_acceleration_jump", getattr(robot, "max_acceleration_jump", None))
     return check_trajectory(traj, robot.lower, robot.upper, robot.max_velocity,
                            robot.max_acceleration, **kwargs)

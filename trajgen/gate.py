@@ -219,8 +219,12 @@ def _advice(kinds: set[str]) -> str:
                    "the curve passes a keyframe near a limit")
     if "velocity_jump" in kinds:
         out.append("start and end at rest and give every keyframe one velocity")
-    if kinds & {"velocity", "acceleration"}:
+    if kinds & {"velocity", "acceleration", "jerk"}:
         out.append("space the keyframes further apart")
+    if "acceleration_jump" in kinds:
+        out.append("use kind = 'c2' (continuous acceleration through the keyframes) or "
+                   "untimed waypoints with kind = 'hermite', which plans jerk-limited "
+                   "motion on a robot with max_jerk")
     return "; ".join(out)
 
 

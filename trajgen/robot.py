@@ -20,6 +20,8 @@ A robot config lists the joints in order::
     servo = { id = 1, model = "XM430-W350", offset = 2048, direction = 1 }
     path_tolerance = 0.3               # rad: |measured - commanded| allowed while moving
     goal_tolerance = 0.1               # rad: |measured - goal| to arrive within
+    max_jerk = 80.0                    # rad/s^3 (optional): checked on every segment
+    max_acceleration_jump = 2.0        # rad/s^2 (optional): the jump allowed at a knot
 
 and, at the top level, ``goal_time = 1.0`` (s to settle within goal_tolerance).
 
@@ -74,7 +76,8 @@ SERVO_TICK_LIMIT = 1_048_575
 #: acceleration (rad/s^2 or m/s^2).  Far wider than any arm; beyond them the planner's
 #: squares and quotients leave the floats (a velocity limit of 1e300 overflows them).
 LIMIT_RANGES = {"position": (0.0, 1e5), "max_velocity": (1e-6, 1e6),
-                "max_acceleration": (1e-6, 1e9)}
+                "max_acceleration": (1e-6, 1e9), "max_jerk": (1e-6, 1e12),
+                "max_acceleration_jump": (0.0, 1e9)}
 #: Baud rates a bus may have: the slowest and fastest X-series bauds (9600 bps, 4.5 Mbps)
 BAUD_RANGE = (9_600, 4_500_000)
 #: The path and goal tolerances a joint may have (rad or m): above 0, at most 10
@@ -129,6 +132,10 @@ class Joint:
     goal_tolerance: float = DEFAULT_GOAL_TOLERANCE    # rad: |measured - goal| to arrive
     mjcf_joint: str | None = None   #: its MJCF joint when not joint_prefix + name
     bus: str | None = None          #: the bus of its servo (None: the robot's only bus)
+    max_jerk: float | None = None   #: rad/s^3; None: jerk not limited
+    #: rad/s^2: the largest jump of acceleration allowed at a knot where the velocity is
+    #: continuous (and at a start or stop from rest); None: not checked
+    max_acceleration_jump: float | None = None
 
 
 @dataclass(frozen=True)
@@ -221,6 +228,16 @@ class Robot:
         return np.array([j.max_acceleration for j in self.joints])
 
     @property
+    def max_jerk(self) -> np.ndarray | None:
+        """(J,) rad/s^3, inf for a joint without a jerk limit; None when no joint has one."""
+        return _optional_limits([j.max_jerk for j in self.joints])
+
+    @property
+    def max_acceleration_jump(self) -> np.ndarray | None:
+        """(J,) rad/s^2, inf for a joint without the bound; None when no joint has one."""
+        return _optional_limits([j.max_acceleration_jump for j in self.joints])
+
+    @property
     def path_tolerance(self) -> np.ndarray:
         """(J,) rad: the most a joint may trail its setpoint during a motion."""
         return np.array([j.path_tolerance for j in self.joints])
@@ -273,12 +290,19 @@ class Robot:
         return cls(name, joints, check_rate(rate_hz, key="rate_hz"))
 
 
+def _optional_limits(values: list) -> np.ndarray | None:
+    if all(v is None for v in values):
+        return None
+    return np.array([np.inf if v is None else v for v in values], dtype=float)
+
+
 _ROBOT_KEYS = {"name", "description", "rate_hz", "bus", "buses", "model", "joints",
                "goal_time"}
 _BUS_KEYS = {"port", "baud"}
 _MODEL_KEYS = {"mjcf", "joint_prefix", "keyframe", "tool_site"}
 _JOINT_KEYS = {"name", "lower", "upper", "max_velocity", "max_acceleration", "servo",
-               "path_tolerance", "goal_tolerance", "mjcf_joint", "bus"}
+               "path_tolerance", "goal_tolerance", "mjcf_joint", "bus", "max_jerk",
+               "max_acceleration_jump"}
 _SERVO_KEYS = {"id", "model", "offset", "direction", "mode", "goal_current"}
 
 
@@ -501,8 +525,14 @@ def load_robot(path: str | Path) -> Robot:
                       else default for k, default in
                       (("path_tolerance", DEFAULT_PATH_TOLERANCE),
                        ("goal_tolerance", DEFAULT_GOAL_TOLERANCE))]
+        jerk = (check_limit(jt.number("max_jerk", positive=True), "max_jerk", file=path,
+                            key=jt.key("max_jerk")) if jt.has("max_jerk") else None)
+        jump = (check_limit(jt.number("max_acceleration_jump"), "max_acceleration_jump",
+                            file=path, key=jt.key("max_acceleration_jump"))
+                if jt.has("max_acceleration_jump") else None)
         joints.append(Joint(jname, lower, upper, vmax, amax, servo, *tolerances,
-                            mjcf_joint=mjcf_joint, bus=jbus))
+                            mjcf_joint=mjcf_joint, bus=jbus, max_jerk=jerk,
+                            max_acceleration_jump=jump))
     if not joints:
         raise top.error("joints", [], "no joints", "at least one [[joints]] entry")
     goal_time = (check_goal_time(top.data["goal_time"], file=path, key="goal_time")

@@ -10,7 +10,10 @@ so tick numbers are deterministic.
 
 Every setpoint passes the guards of :class:`~trajgen.stream.Streamer` (reused, not
 copied): inside the joint limits, within one tick's step budget of the last one sent
-(``gap`` budgets after ``gap - 1`` skipped ticks, and no gap longer than ``max_gap_s``).
+(``gap`` budgets after ``gap - 1`` skipped ticks, and no gap longer than ``max_gap_s``),
+and within its acceleration budget of the two before (their divided second difference
+at the ticks sent, :meth:`~trajgen.stream.Streamer.acceleration_breach`; the live plans
+are C1 and within max_acceleration, so only a bug trips it).
 While the commanded state moves, each joint's |measured - commanded| must stay within its
 path tolerance; when it comes to rest (log phase SETTLE) the arm must arrive within the
 goal tolerance within ``goal_time`` (then phase REST).  A breach, a backend fault or an
@@ -228,6 +231,9 @@ class LiveStreamer:
         held = backend.held_setpoint()
         last_q = None if held is None else np.asarray(held, dtype=float)
         last = -1                           # the last tick sent (-1: none yet)
+        # the last two (tick, setpoint) sent, for the acceleration guard: the session
+        # starts at rest at the held setpoint (or at its first setpoint)
+        recent = [] if last_q is None else [(-2, last_q), (-1, last_q)]
         settle_from = 0
         ending_from = None
         lateness = []
@@ -287,6 +293,9 @@ class LiveStreamer:
                               f"{steps[j]:.4f} rad > budget {gap * budget[j]:.4f} rad "
                               f"(max_velocity {checks.max_velocity[j]:g} rad/s at "
                               f"{self.rate_hz:g} Hz + {checks.step_margin:.0%})")
+            if breach is None and recent:
+                breach = checks.acceleration_breach(
+                    [recent[0][0], recent[1][0], k], np.array([recent[0][1], recent[1][1], q]))
             if breach is not None:
                 self._fault(k, breach)
                 break
@@ -337,6 +346,7 @@ class LiveStreamer:
             late += log.status[k] == LATE
             sent += 1
             last, last_q = k, q
+            recent = [recent[-1] if recent else (k - 1, q), (k, q)]
             log.n = k + 1
             if k % self.flush_every == 0:
                 self._note_events()

@@ -14,11 +14,27 @@ Safety guards, whatever the trajectory says:
 * the whole setpoint stream is checked before the first write: every setpoint inside the
   joint limits, every step within ``max_velocity / rate * (1 + step_margin)`` of the one
   before; the first breach is a fault (``stopped="fault"``) and nothing is sent;
+* the acceleration guard, in the same pass: every second difference
+  ``q[k+1] - 2 q[k] + q[k-1]`` of the planned stream (the move-to-start, its settle, the
+  motion and its final hold; the stream starts at rest at its first setpoint) within
+  ``max_acceleration / rate^2`` plus a margin of 1e-9 of it and 1e-12 rad of rounding.
+  A curve whose acceleration stays within amax passes exactly: its second difference is
+  q'' averaged against a triangle of mass h^2, so at most amax h^2, with equality on a
+  span at constant amax (a bang-bang plan).  A velocity jump (a linear motion run with
+  allow flags, a hand-made PiecewiseCubic whose segments do not join in velocity, a
+  motion that does not start or end at rest) breaks it and is a fault before the first
+  write.  The step from the robot's held (or measured) pose to the first setpoint is the
+  step guard's alone: a servo's sag and encoder rounding are not the plan's acceleration;
 * after skipped ticks the robot last got an older setpoint, and the next one reaches it
   one period later: a jump within one step budget per period of the gap (the velocity
-  limit on average), as every step was checked.  A gap longer than ``max_gap_s`` is a
-  fault at that tick, before it is sent (the jump would grow with it), reported after any
-  fault the backend's read names (the stall's cause, e.g. a hardware error);
+  limit on average), as every step was checked.  In the same way every second difference
+  was checked, so the setpoints as sent, at the ticks they were sent, have divided second
+  differences within the acceleration budget too (a sequence whose uniform second
+  differences are within A, less A k^2 / 2, is concave, and more is convex): what a gap
+  may not do is grow, so the rule for both guards is the gap's length.  A gap longer than
+  ``max_gap_s`` is a fault at that tick, before it is sent (the jump would grow with it),
+  reported after any fault the backend's read names (the stall's cause, e.g. a hardware
+  error);
 * the measured pose is read first; if it is farther than ``start_tolerance`` from the
   first setpoint, a rest-to-rest move-to-start within the limits is planned and streamed
   first (announced), or refused when ``move_to_start=False`` (a fault, nothing sent);
@@ -57,6 +73,11 @@ from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import Robot, check_goal_time, check_tolerance
 from trajgen.splines import hermite
 from trajgen.timing import rest_to_rest_duration
+
+#: the acceleration guard's margins: relative to max_acceleration / rate^2, and in rad
+ACCELERATION_MARGIN = 1e-9
+ACCELERATION_ROUNDING = 1e-12
+
 
 @dataclass
 class MoveToStart:
@@ -324,6 +345,11 @@ class Streamer:
         self.max_gap_s = float(max_gap_s)
         #: (J,) rad: the most one setpoint may move from the one before
         self.step_budget = self.max_velocity * self.period * (1.0 + self.step_margin) + 1e-9
+        #: (J,) rad: the most a second difference of the setpoints may reach: a curve
+        #: within amax has exact second differences <= amax h^2 (bang-bang: equal), so the
+        #: margin is only rounding (relative 1e-9, and 1e-12 rad for the subtraction)
+        self.acceleration_budget = (self.max_acceleration * self.period ** 2
+                                    * (1.0 + ACCELERATION_MARGIN) + ACCELERATION_ROUNDING)
         self.announce = announce
         self.progress = progress
         self.progress_every = progress_every or max(1, int(round(self.rate_hz / 10)))
@@ -351,24 +377,31 @@ class Streamer:
     #: rows the guard checks at a time: its temporaries stay small for a long stream
     GUARD_ROWS = 1 << 16
 
-    def guard(self, q: np.ndarray, previous: np.ndarray | None = None) -> str | None:
+    def guard(self, q: np.ndarray, previous: np.ndarray | None = None, *,
+              at_rest: bool = False) -> str | None:
         """First breach in a setpoint stream q (N, J) rad, or None.
 
         Limits: every row finite and inside [lower, upper].  Steps: every row within
         ``max_velocity / rate * (1 + step_margin)`` of the previous row (the first row of
-        ``previous`` (J,), when given).
+        ``previous`` (J,), when given).  Accelerations: every second difference of q's
+        rows within :attr:`acceleration_budget`; ``at_rest``: q starts at rest at its first
+        row (as if it had been held there a tick before), so its first step is one too.
+        ``previous`` takes part in the step guard only.
         """
+        before = q[:1] if at_rest else q[:0]      # rows ahead of the block, for q''
         for start in range(0, len(q), self.GUARD_ROWS):
             part = q[start:start + self.GUARD_ROWS]
-            breach = self._guard_rows(part, previous, start)
+            breach = self._guard_rows(part, previous, start, before)
             if breach is not None:
                 return breach
             previous = part[-1]
+            before = np.vstack([before, part])[-2:]
         return None
 
     def _guard_rows(self, q: np.ndarray, previous: np.ndarray | None,
-                    first: int) -> str | None:
-        """:meth:`guard` of rows q (n, J), the first of which is tick ``first``."""
+                    first: int, before: np.ndarray | None = None) -> str | None:
+        """:meth:`guard` of rows q (n, J), the first of which is tick ``first``; before
+        (at most 2, J): the rows ahead of it for the second differences."""
         if not np.isfinite(q).all():
             k, j = np.argwhere(~np.isfinite(q))[0]
             return f"limit guard: tick {first + k}: {self.joint_names[j]} setpoint is {q[k, j]}"
@@ -388,7 +421,39 @@ class Streamer:
             return (f"step guard: tick {k}: {self.joint_names[j]} step {steps[bad][0]:.4f} rad "
                     f"> budget {budget[j]:.4f} rad (max_velocity {self.max_velocity[j]:g} rad/s "
                     f"at {self.rate_hz:g} Hz + {self.step_margin:.0%})")
+        stack = q if before is None or not len(before) else np.vstack([before, q])
+        if len(stack) < 3:
+            return None
+        second = np.abs(stack[2:] - 2.0 * stack[1:-1] + stack[:-2])
+        bad = second > self.acceleration_budget
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            # row i of the second differences is centred on stack row i + 1
+            k = first - (0 if before is None else len(before)) + int(i) + 1
+            d = float(second[i, j])
+            return (f"acceleration guard: tick {k}: {self.joint_names[j]} second difference "
+                    f"{d:.3g} rad > budget {self.acceleration_budget[j]:.3g} rad, "
+                    f"{d * self.rate_hz ** 2:.4g} rad/s^2 against max_acceleration "
+                    f"{self.max_acceleration[j]:g} rad/s^2 at {self.rate_hz:g} Hz (a velocity "
+                    "jump)")
         return None
+
+    def acceleration_breach(self, ticks, rows: np.ndarray) -> str | None:
+        """The acceleration guard of three setpoints (3, J) rad sent at increasing
+        ``ticks`` (3,), skipped ticks between them allowed: their divided second
+        difference, in ticks, within :attr:`acceleration_budget` (for evenly spaced ticks
+        the second difference itself), or the breach (named at the last tick)."""
+        a, b, c = (int(x) for x in ticks)
+        second = np.abs(2.0 * ((rows[2] - rows[1]) / (c - b) - (rows[1] - rows[0]) / (b - a))
+                        / (c - a))
+        bad = second > self.acceleration_budget
+        if not bad.any():
+            return None
+        j = int(np.argmax(second - self.acceleration_budget))
+        return (f"acceleration guard: tick {c}: {self.joint_names[j]} second difference "
+                f"{second[j]:.3g} rad > budget {self.acceleration_budget[j]:.3g} rad, "
+                f"{second[j] * self.rate_hz ** 2:.4g} rad/s^2 against max_acceleration "
+                f"{self.max_acceleration[j]:g} rad/s^2 at {self.rate_hz:g} Hz (a velocity jump)")
 
     def plan_move_to_start(self, measured: np.ndarray,
                            goal: np.ndarray) -> tuple[PiecewiseCubic, float]:
@@ -492,15 +557,17 @@ class Streamer:
         q = log.commanded                # one copy of the setpoints for a long stream
         if fault is None:
             fault = self.guard(q, previous=held if held is not None else
-                               measured if mts is not None else None)
+                               measured if mts is not None else None, at_rest=True)
         if fault is not None:
-            return self._finish(self._result("fault", fault, StreamStats(), log, mts),
-                                log_path, wrote=False)
-        if self.announce:
-            self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
-                          f"ticks at {rate:g} Hz ({self.clock} clock), holding each goal "
-                          f"up to {self.goal_time:g} s")
-        return self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+            result = self._finish(self._result("fault", fault, StreamStats(), log, mts),
+                                  log_path, wrote=False)
+        else:
+            if self.announce:
+                self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
+                              f"ticks at {rate:g} Hz ({self.clock} clock), holding each "
+                              f"goal up to {self.goal_time:g} s")
+            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+        return result
 
     def _result(self, stopped, fault, stats, log, mts, **kwargs) -> StreamResult:
         """A :class:`StreamResult` that carries this streamer's tolerances."""

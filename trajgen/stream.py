@@ -46,6 +46,10 @@ Safety guards, whatever the trajectory says:
   the motion.  Any breach is a fault naming the joint, the time, the error and the
   tolerance, and the backend's stop policy is applied.
 
+The result reports what was sent (:meth:`StreamResult.summary`): per joint the largest
+|jerk| and the largest acceleration jump, exact from the trajectory pieces over the span
+streamed (:func:`sent_jerk`).
+
 SIGINT and SIGTERM end the run at the next tick with the backend's stop policy
 (:class:`StopSignals`, which ``trajgen run`` installs before the backend opens).  A stop
 the backend cannot confirm is a fault, as is a log that cannot be written.  The log of
@@ -66,7 +70,7 @@ import numpy as np
 
 from trajgen.backends.base import Backend, Status
 from trajgen.bounds import check_duration, check_tick_count, tick_count
-from trajgen.check import CheckReport
+from trajgen.check import CheckReport, knot_accelerations
 from trajgen.errors import CheckFailed, InputError
 from trajgen.log import FAULT, LATE, MOTION, MOVE_TO_START, SETTLE, SKIPPED, TickLog
 from trajgen.piecewise import PiecewiseCubic
@@ -120,6 +124,10 @@ class StreamResult:
     goal_time: float | None = None
     #: (J,) rad: |measured - goal| at the end of the motion's settle (None: not reached)
     goal_error: np.ndarray | None = None
+    #: {joint: rad/s^3} and {joint: rad/s^2}: the largest |jerk| and acceleration jump of
+    #: what was sent (:func:`sent_jerk`); None where the streamer did not know the pieces
+    jerk: dict | None = None
+    acceleration_jump: dict | None = None
 
     def add_fault(self, reason: str) -> None:
         """Make the run a fault with ``reason`` (after any fault already named); a signal
@@ -179,6 +187,9 @@ class StreamResult:
                 "tracking": {k: {"rms": number(v["rms"]), "max": number(v["max"])}
                              for k, v in self.tracking().items()},
                 "margin": self.margins(),
+                "jerk": None if self.jerk is None else dict(self.jerk),
+                "acceleration_jump": (None if self.acceleration_jump is None
+                                      else dict(self.acceleration_jump)),
                 "tolerance": None if self.path_tolerance is None else {
                     "goal_time": self.goal_time,
                     "joints": {name: {"path": float(self.path_tolerance[j]),
@@ -187,6 +198,38 @@ class StreamResult:
                 "log": None if self.log_path is None else str(self.log_path),
                 "stopped": self.stopped, "fault": self.fault,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name}
+
+
+def sent_jerk(spans, joint_names) -> tuple[dict[str, float], dict[str, float]]:
+    """The largest |jerk| (rad/s^3) and acceleration jump (rad/s^2) per joint of what was
+    sent, exact from the pieces: ({joint: jerk}, {joint: jump}).
+
+    spans: (trajectory, t_reached) pairs, each streamed from rest at its start up to its
+    time ``t_reached`` (s; at or past its end: the whole of it, then held at rest).  A
+    segment counts once a sample inside it was sent (its jerk is 6 c3); an inner knot once
+    a sample after it was (|leaving - arriving| acceleration, from
+    :func:`~trajgen.check.knot_accelerations`); the start jumps from rest to the first
+    segment's acceleration once anything moved, the end from the last back to rest once
+    it was reached.
+    """
+    J = len(joint_names)
+    jerk, jump = np.zeros(J), np.zeros(J)
+    for traj, t_reached in spans:
+        t = traj.times
+        if not t_reached > t[0]:
+            continue                                   # nothing after its first sample
+        used = t[:-1] < t_reached                      # (S,) segments entered
+        c = traj.coeffs
+        jerk = np.maximum(jerk, np.abs(6.0 * c[used, 3]).max(axis=0))
+        arriving, leaving = knot_accelerations(traj)
+        crossed = t[1:-1] < t_reached                  # (K - 2,) inner knots passed
+        if crossed.any():
+            jump = np.maximum(jump, np.abs(leaving[crossed] - arriving[crossed]).max(axis=0))
+        jump = np.maximum(jump, np.abs(2.0 * c[0, 2]))
+        if t_reached >= t[-1]:
+            jump = np.maximum(jump, np.abs(traj.segment_ends(2)[-1]))
+    return ({n: float(x) for n, x in zip(joint_names, jerk)},
+            {n: float(x) for n, x in zip(joint_names, jump)})
 
 
 class Interrupted(BaseException):
@@ -490,6 +533,7 @@ class Streamer:
 
         state = self.backend.read()
         measured = np.asarray(state.positions, dtype=float)
+        spans: list = [None, traj]         # the move-to-start's trajectory, the motion
         mts = None
         phase_split = 0
         fault = None
@@ -524,6 +568,7 @@ class Streamer:
                              "step) and move-to-start was refused")
             else:
                 mts_traj, duration = self.plan_move_to_start(start, q[0])
+                spans[0] = mts_traj
                 n_mts = int(round(duration * rate))
                 qm, vm = _sample(mts_traj, np.arange(n_mts) / rate)
                 mts = MoveToStart(start.copy(), q[0].copy(), duration, n_mts)
@@ -567,7 +612,35 @@ class Streamer:
                               f"ticks at {rate:g} Hz ({self.clock} clock), holding each "
                               f"goal up to {self.goal_time:g} s")
             result = self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+        result.jerk, result.acceleration_jump = sent_jerk(self._reached(log, *spans),
+                                                          self.joint_names)
         return result
+
+    def _reached(self, log: TickLog, mts_traj, traj) -> list:
+        """(trajectory, t_reached) of the move-to-start (when planned) and the motion, from
+        the rows of ``log`` that were written (see :func:`sent_jerk`)."""
+        rows = log.rows()
+        phase = rows["phase"]
+        sent = np.flatnonzero(rows["status"] <= LATE)
+        motion = np.flatnonzero(phase == MOTION)
+        m0 = int(motion[0]) if motion.size else len(phase)
+        spans = []
+        if mts_traj is not None:
+            before = sent[sent < m0]
+            # a row of the move-to-start samples it at row / rate; its settle, its end
+            t = [r / self.rate_hz if phase[r] == MOVE_TO_START else mts_traj.t_end
+                 for r in before[-1:]]
+            spans.append((mts_traj, t[0] if t else -math.inf) if not (sent >= m0).any()
+                         else (mts_traj, mts_traj.t_end))
+        after = sent[sent >= m0]
+        if not after.size:
+            spans.append((traj, -math.inf))
+        else:
+            # the motion's last tick samples its end exactly (k / rate may round below)
+            k = int(after[-1]) - m0
+            last = tick_count(traj.duration, self.rate_hz) - 1
+            spans.append((traj, traj.t_end if k >= last else traj.t0 + k / self.rate_hz))
+        return spans
 
     def _result(self, stopped, fault, stats, log, mts, **kwargs) -> StreamResult:
         """A :class:`StreamResult` that carries this streamer's tolerances."""

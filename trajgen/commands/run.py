@@ -122,12 +122,18 @@ def _report_changes(gated: Gated) -> None:
               "overshoot(s) (--allow-overshoot)", file=sys.stderr)
 
 
+def _nothing_sent(robot: Robot | None) -> dict[str, float]:
+    """The summary's ``jerk`` / ``acceleration_jump`` of a run that sent nothing."""
+    return {name: 0.0 for name in (robot.joint_names if robot is not None else ())}
+
+
 def _refused(gated: Gated, robot: Robot) -> dict:
     """The ``--json`` object of a run the gate refused: nothing was sent."""
     return {"ok": False, "ticks": 0, "late": 0, "skipped": 0,
             "lateness_us": {"p50": 0.0, "p99": 0.0, "max": 0.0}, "drift_ticks": 0.0,
             "tracking": {name: {"rms": None, "max": None} for name in robot.joint_names},
             "margin": {name: {"path": None, "goal": None} for name in robot.joint_names},
+            "jerk": _nothing_sent(robot), "acceleration_jump": _nothing_sent(robot),
             "tolerance": None, "log": None, "files": {}, "stopped": "refused", "signal": None,
             "fault": f"refusing to run: {gated.refusal}", "refusal": gated.refusal,
             "hints": list(gated.hints), "violations": gated.report.to_dict()["violations"]}
@@ -180,6 +186,7 @@ def _interrupted(args: argparse.Namespace, robot: Robot | None, backend: Backend
                          for n in (robot.joint_names if robot is not None else ())},
             "margin": {n: {"path": None, "goal": None}
                        for n in (robot.joint_names if robot is not None else ())},
+            "jerk": _nothing_sent(robot), "acceleration_jump": _nothing_sent(robot),
             "tolerance": None,
             "log": None, "files": {}, "stopped": "signal" if fault is None else "fault",
             "fault": fault, "signal": name, "exit_code": code}))

@@ -85,6 +85,9 @@ def print_summary(result: StreamResult, summary: dict) -> None:
     lines = [f"ticks {summary['ticks']}, late {summary['late']}, skipped {summary['skipped']}",
              f"lateness p50 {lat['p50']:.0f} us, p99 {lat['p99']:.0f} us, max "
              f"{lat['max']:.0f} us; drift {summary['drift_ticks']:.3f} ticks"]
+    jerk_line = _largest_line(summary)
+    if jerk_line:
+        lines.append(jerk_line)
     buses = summary.get("buses") or {}
     if len(buses) > 1:
         for name, counters in buses.items():
@@ -94,3 +97,17 @@ def print_summary(result: StreamResult, summary: dict) -> None:
     for what, path in summary["files"].items():
         lines.append(f"{what:<6}{path}")
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
+
+
+def _largest_line(summary: dict) -> str | None:
+    """"largest jerk X rad/s^3 (joint), acceleration jump Y rad/s^2 (joint)" of what was
+    sent, or None when the summary has no such figures."""
+    parts = []
+    for key, what, unit in (("jerk", "largest jerk", "rad/s^3"),
+                            ("acceleration_jump", "acceleration jump", "rad/s^2")):
+        values = summary.get(key)
+        if not values:
+            return None
+        joint = max(values, key=lambda name: values[name])
+        parts.append(f"{what} {values[joint]:.4g} {unit} ({joint})")
+    return ", ".join(parts) + " of what was sent"

@@ -198,6 +198,7 @@ def test_a_curve_exactly_at_its_acceleration_limit_is_not_refused(monkeypatch):
     assert len(arm.writes) > 100
     monkeypatch.setattr("trajgen.stream.ACCELERATION_MARGIN", 0.0)
     monkeypatch.setattr("trajgen.stream.ACCELERATION_ROUNDING", 0.0)
+    monkeypatch.setattr("trajgen.stream.LIMIT_SLACK", 0.0)
     arm = Recorder(ROBOT, rate_hz=RATE, clock="lockstep")
     with arm:
         result = Streamer(arm, ROBOT).run(traj, report(traj))

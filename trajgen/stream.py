@@ -17,7 +17,8 @@ Safety guards, whatever the trajectory says:
 * the acceleration guard, in the same pass: every second difference
   ``q[k+1] - 2 q[k] + q[k-1]`` of the planned stream (the move-to-start, its settle, the
   motion and its final hold; the stream starts at rest at its first setpoint) within
-  ``max_acceleration / rate^2`` plus a margin of 1e-9 of it and 1e-12 rad of rounding.
+  ``(max_acceleration + the checker's 1e-9 rad/s^2 slack) / rate^2``, plus a margin of
+  1e-9 of it and 1e-12 rad of rounding.
   A curve whose acceleration stays within amax passes exactly: its second difference is
   q'' averaged against a triangle of mass h^2, so at most amax h^2, with equality on a
   span at constant amax (a bang-bang plan).  A velocity jump (a linear motion run with
@@ -70,7 +71,7 @@ import numpy as np
 
 from trajgen.backends.base import Backend, Status
 from trajgen.bounds import check_duration, check_tick_count, tick_count
-from trajgen.check import CheckReport, knot_accelerations
+from trajgen.check import LIMIT_SLACK, CheckReport, knot_accelerations
 from trajgen.errors import CheckFailed, InputError
 from trajgen.log import FAULT, LATE, MOTION, MOVE_TO_START, SETTLE, SKIPPED, TickLog
 from trajgen.piecewise import PiecewiseCubic
@@ -390,9 +391,10 @@ class Streamer:
         self.step_budget = self.max_velocity * self.period * (1.0 + self.step_margin) + 1e-9
         #: (J,) rad: the most a second difference of the setpoints may reach: a curve
         #: within amax has exact second differences <= amax h^2 (bang-bang: equal), so the
-        #: margin is only rounding (relative 1e-9, and 1e-12 rad for the subtraction)
-        self.acceleration_budget = (self.max_acceleration * self.period ** 2
-                                    * (1.0 + ACCELERATION_MARGIN) + ACCELERATION_ROUNDING)
+        #: margin is only rounding (relative 1e-9, and 1e-12 rad for the subtraction),
+        #: over the checker's own slack on amax, so whatever it passes passes here
+        self.acceleration_budget = ((self.max_acceleration * (1.0 + ACCELERATION_MARGIN)
+                                     + LIMIT_SLACK) * self.period ** 2 + ACCELERATION_ROUNDING)
         self.announce = announce
         self.progress = progress
         self.progress_every = progress_every or max(1, int(round(self.rate_hz / 10)))

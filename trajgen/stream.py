@@ -14,11 +14,28 @@ Safety guards, whatever the trajectory says:
 * the whole setpoint stream is checked before the first write: every setpoint inside the
   joint limits, every step within ``max_velocity / rate * (1 + step_margin)`` of the one
   before; the first breach is a fault (``stopped="fault"``) and nothing is sent;
+* the acceleration guard, in the same pass: every second difference
+  ``q[k+1] - 2 q[k] + q[k-1]`` of the planned stream (the move-to-start, its settle, the
+  motion and its final hold; the stream starts at rest at its first setpoint) within
+  ``(max_acceleration + the checker's 1e-9 rad/s^2 slack) / rate^2``, plus a margin of
+  1e-9 of it and 1e-12 rad of rounding.
+  A curve whose acceleration stays within amax passes exactly: its second difference is
+  q'' averaged against a triangle of mass h^2, so at most amax h^2, with equality on a
+  span at constant amax (a bang-bang plan).  A velocity jump (a linear motion run with
+  allow flags, a hand-made PiecewiseCubic whose segments do not join in velocity, a
+  motion that does not start or end at rest) breaks it and is a fault before the first
+  write.  The step from the robot's held (or measured) pose to the first setpoint is the
+  step guard's alone: a servo's sag and encoder rounding are not the plan's acceleration;
 * after skipped ticks the robot last got an older setpoint, and the next one reaches it
   one period later: a jump within one step budget per period of the gap (the velocity
-  limit on average), as every step was checked.  A gap longer than ``max_gap_s`` is a
-  fault at that tick, before it is sent (the jump would grow with it), reported after any
-  fault the backend's read names (the stall's cause, e.g. a hardware error);
+  limit on average), as every step was checked.  In the same way every second difference
+  was checked, so the setpoints as sent, at the ticks they were sent, have divided second
+  differences within the acceleration budget too (a sequence whose uniform second
+  differences are within A, less A k^2 / 2, is concave, and more is convex): what a gap
+  may not do is grow, so the rule for both guards is the gap's length.  A gap longer than
+  ``max_gap_s`` is a fault at that tick, before it is sent (the jump would grow with it),
+  reported after any fault the backend's read names (the stall's cause, e.g. a hardware
+  error);
 * the measured pose is read first; if it is farther than ``start_tolerance`` from the
   first setpoint, a rest-to-rest move-to-start within the limits is planned and streamed
   first (announced), or refused when ``move_to_start=False`` (a fault, nothing sent);
@@ -29,6 +46,10 @@ Safety guards, whatever the trajectory says:
   of it, for at most ``goal_time`` s.  A move-to-start that does not arrive never starts
   the motion.  Any breach is a fault naming the joint, the time, the error and the
   tolerance, and the backend's stop policy is applied.
+
+The result reports what was sent (:meth:`StreamResult.summary`): per joint the largest
+|jerk| and the largest acceleration jump, exact from the trajectory pieces over the span
+streamed (:func:`sent_jerk`).
 
 SIGINT and SIGTERM end the run at the next tick with the backend's stop policy
 (:class:`StopSignals`, which ``trajgen run`` installs before the backend opens).  A stop
@@ -50,13 +71,18 @@ import numpy as np
 
 from trajgen.backends.base import Backend, Status
 from trajgen.bounds import check_duration, check_tick_count, tick_count
-from trajgen.check import CheckReport
+from trajgen.check import LIMIT_SLACK, CheckReport, knot_accelerations
 from trajgen.errors import CheckFailed, InputError
 from trajgen.log import FAULT, LATE, MOTION, MOVE_TO_START, SETTLE, SKIPPED, TickLog
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import Robot, check_goal_time, check_tolerance
 from trajgen.splines import hermite
 from trajgen.timing import rest_to_rest_duration
+
+#: the acceleration guard's margins: relative to max_acceleration / rate^2, and in rad
+ACCELERATION_MARGIN = 1e-9
+ACCELERATION_ROUNDING = 1e-12
+
 
 @dataclass
 class MoveToStart:
@@ -99,6 +125,10 @@ class StreamResult:
     goal_time: float | None = None
     #: (J,) rad: |measured - goal| at the end of the motion's settle (None: not reached)
     goal_error: np.ndarray | None = None
+    #: {joint: rad/s^3} and {joint: rad/s^2}: the largest |jerk| and acceleration jump of
+    #: what was sent (:func:`sent_jerk`); None where the streamer did not know the pieces
+    jerk: dict | None = None
+    acceleration_jump: dict | None = None
 
     def add_fault(self, reason: str) -> None:
         """Make the run a fault with ``reason`` (after any fault already named); a signal
@@ -158,6 +188,9 @@ class StreamResult:
                 "tracking": {k: {"rms": number(v["rms"]), "max": number(v["max"])}
                              for k, v in self.tracking().items()},
                 "margin": self.margins(),
+                "jerk": None if self.jerk is None else dict(self.jerk),
+                "acceleration_jump": (None if self.acceleration_jump is None
+                                      else dict(self.acceleration_jump)),
                 "tolerance": None if self.path_tolerance is None else {
                     "goal_time": self.goal_time,
                     "joints": {name: {"path": float(self.path_tolerance[j]),
@@ -166,6 +199,38 @@ class StreamResult:
                 "log": None if self.log_path is None else str(self.log_path),
                 "stopped": self.stopped, "fault": self.fault,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name}
+
+
+def sent_jerk(spans, joint_names) -> tuple[dict[str, float], dict[str, float]]:
+    """The largest |jerk| (rad/s^3) and acceleration jump (rad/s^2) per joint of what was
+    sent, exact from the pieces: ({joint: jerk}, {joint: jump}).
+
+    spans: (trajectory, t_reached) pairs, each streamed from rest at its start up to its
+    time ``t_reached`` (s; at or past its end: the whole of it, then held at rest).  A
+    segment counts once a sample inside it was sent (its jerk is 6 c3); an inner knot once
+    a sample after it was (|leaving - arriving| acceleration, from
+    :func:`~trajgen.check.knot_accelerations`); the start jumps from rest to the first
+    segment's acceleration once anything moved, the end from the last back to rest once
+    it was reached.
+    """
+    J = len(joint_names)
+    jerk, jump = np.zeros(J), np.zeros(J)
+    for traj, t_reached in spans:
+        t = traj.times
+        if not t_reached > t[0]:
+            continue                                   # nothing after its first sample
+        used = t[:-1] < t_reached                      # (S,) segments entered
+        c = traj.coeffs
+        jerk = np.maximum(jerk, np.abs(6.0 * c[used, 3]).max(axis=0))
+        arriving, leaving = knot_accelerations(traj)
+        crossed = t[1:-1] < t_reached                  # (K - 2,) inner knots passed
+        if crossed.any():
+            jump = np.maximum(jump, np.abs(leaving[crossed] - arriving[crossed]).max(axis=0))
+        jump = np.maximum(jump, np.abs(2.0 * c[0, 2]))
+        if t_reached >= t[-1]:
+            jump = np.maximum(jump, np.abs(traj.segment_ends(2)[-1]))
+    return ({n: float(x) for n, x in zip(joint_names, jerk)},
+            {n: float(x) for n, x in zip(joint_names, jump)})
 
 
 class Interrupted(BaseException):
@@ -324,6 +389,12 @@ class Streamer:
         self.max_gap_s = float(max_gap_s)
         #: (J,) rad: the most one setpoint may move from the one before
         self.step_budget = self.max_velocity * self.period * (1.0 + self.step_margin) + 1e-9
+        #: (J,) rad: the most a second difference of the setpoints may reach: a curve
+        #: within amax has exact second differences <= amax h^2 (bang-bang: equal), so the
+        #: margin is only rounding (relative 1e-9, and 1e-12 rad for the subtraction),
+        #: over the checker's own slack on amax, so whatever it passes passes here
+        self.acceleration_budget = ((self.max_acceleration * (1.0 + ACCELERATION_MARGIN)
+                                     + LIMIT_SLACK) * self.period ** 2 + ACCELERATION_ROUNDING)
         self.announce = announce
         self.progress = progress
         self.progress_every = progress_every or max(1, int(round(self.rate_hz / 10)))
@@ -351,24 +422,31 @@ class Streamer:
     #: rows the guard checks at a time: its temporaries stay small for a long stream
     GUARD_ROWS = 1 << 16
 
-    def guard(self, q: np.ndarray, previous: np.ndarray | None = None) -> str | None:
+    def guard(self, q: np.ndarray, previous: np.ndarray | None = None, *,
+              at_rest: bool = False) -> str | None:
         """First breach in a setpoint stream q (N, J) rad, or None.
 
         Limits: every row finite and inside [lower, upper].  Steps: every row within
         ``max_velocity / rate * (1 + step_margin)`` of the previous row (the first row of
-        ``previous`` (J,), when given).
+        ``previous`` (J,), when given).  Accelerations: every second difference of q's
+        rows within :attr:`acceleration_budget`; ``at_rest``: q starts at rest at its first
+        row (as if it had been held there a tick before), so its first step is one too.
+        ``previous`` takes part in the step guard only.
         """
+        before = q[:1] if at_rest else q[:0]      # rows ahead of the block, for q''
         for start in range(0, len(q), self.GUARD_ROWS):
             part = q[start:start + self.GUARD_ROWS]
-            breach = self._guard_rows(part, previous, start)
+            breach = self._guard_rows(part, previous, start, before)
             if breach is not None:
                 return breach
             previous = part[-1]
+            before = np.vstack([before, part])[-2:]
         return None
 
     def _guard_rows(self, q: np.ndarray, previous: np.ndarray | None,
-                    first: int) -> str | None:
-        """:meth:`guard` of rows q (n, J), the first of which is tick ``first``."""
+                    first: int, before: np.ndarray | None = None) -> str | None:
+        """:meth:`guard` of rows q (n, J), the first of which is tick ``first``; before
+        (at most 2, J): the rows ahead of it for the second differences."""
         if not np.isfinite(q).all():
             k, j = np.argwhere(~np.isfinite(q))[0]
             return f"limit guard: tick {first + k}: {self.joint_names[j]} setpoint is {q[k, j]}"
@@ -388,7 +466,39 @@ class Streamer:
             return (f"step guard: tick {k}: {self.joint_names[j]} step {steps[bad][0]:.4f} rad "
                     f"> budget {budget[j]:.4f} rad (max_velocity {self.max_velocity[j]:g} rad/s "
                     f"at {self.rate_hz:g} Hz + {self.step_margin:.0%})")
+        stack = q if before is None or not len(before) else np.vstack([before, q])
+        if len(stack) < 3:
+            return None
+        second = np.abs(stack[2:] - 2.0 * stack[1:-1] + stack[:-2])
+        bad = second > self.acceleration_budget
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            # row i of the second differences is centred on stack row i + 1
+            k = first - (0 if before is None else len(before)) + int(i) + 1
+            d = float(second[i, j])
+            return (f"acceleration guard: tick {k}: {self.joint_names[j]} second difference "
+                    f"{d:.3g} rad > budget {self.acceleration_budget[j]:.3g} rad, "
+                    f"{d * self.rate_hz ** 2:.4g} rad/s^2 against max_acceleration "
+                    f"{self.max_acceleration[j]:g} rad/s^2 at {self.rate_hz:g} Hz (a velocity "
+                    "jump)")
         return None
+
+    def acceleration_breach(self, ticks, rows: np.ndarray) -> str | None:
+        """The acceleration guard of three setpoints (3, J) rad sent at increasing
+        ``ticks`` (3,), skipped ticks between them allowed: their divided second
+        difference, in ticks, within :attr:`acceleration_budget` (for evenly spaced ticks
+        the second difference itself), or the breach (named at the last tick)."""
+        a, b, c = (int(x) for x in ticks)
+        second = np.abs(2.0 * ((rows[2] - rows[1]) / (c - b) - (rows[1] - rows[0]) / (b - a))
+                        / (c - a))
+        bad = second > self.acceleration_budget
+        if not bad.any():
+            return None
+        j = int(np.argmax(second - self.acceleration_budget))
+        return (f"acceleration guard: tick {c}: {self.joint_names[j]} second difference "
+                f"{second[j]:.3g} rad > budget {self.acceleration_budget[j]:.3g} rad, "
+                f"{second[j] * self.rate_hz ** 2:.4g} rad/s^2 against max_acceleration "
+                f"{self.max_acceleration[j]:g} rad/s^2 at {self.rate_hz:g} Hz (a velocity jump)")
 
     def plan_move_to_start(self, measured: np.ndarray,
                            goal: np.ndarray) -> tuple[PiecewiseCubic, float]:
@@ -425,6 +535,7 @@ class Streamer:
 
         state = self.backend.read()
         measured = np.asarray(state.positions, dtype=float)
+        spans: list = [None, traj]         # the move-to-start's trajectory, the motion
         mts = None
         phase_split = 0
         fault = None
@@ -459,6 +570,7 @@ class Streamer:
                              "step) and move-to-start was refused")
             else:
                 mts_traj, duration = self.plan_move_to_start(start, q[0])
+                spans[0] = mts_traj
                 n_mts = int(round(duration * rate))
                 qm, vm = _sample(mts_traj, np.arange(n_mts) / rate)
                 mts = MoveToStart(start.copy(), q[0].copy(), duration, n_mts)
@@ -492,15 +604,45 @@ class Streamer:
         q = log.commanded                # one copy of the setpoints for a long stream
         if fault is None:
             fault = self.guard(q, previous=held if held is not None else
-                               measured if mts is not None else None)
+                               measured if mts is not None else None, at_rest=True)
         if fault is not None:
-            return self._finish(self._result("fault", fault, StreamStats(), log, mts),
-                                log_path, wrote=False)
-        if self.announce:
-            self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
-                          f"ticks at {rate:g} Hz ({self.clock} clock), holding each goal "
-                          f"up to {self.goal_time:g} s")
-        return self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+            result = self._finish(self._result("fault", fault, StreamStats(), log, mts),
+                                  log_path, wrote=False)
+        else:
+            if self.announce:
+                self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
+                              f"ticks at {rate:g} Hz ({self.clock} clock), holding each "
+                              f"goal up to {self.goal_time:g} s")
+            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+        result.jerk, result.acceleration_jump = sent_jerk(self._reached(log, *spans),
+                                                          self.joint_names)
+        return result
+
+    def _reached(self, log: TickLog, mts_traj, traj) -> list:
+        """(trajectory, t_reached) of the move-to-start (when planned) and the motion, from
+        the rows of ``log`` that were written (see :func:`sent_jerk`)."""
+        rows = log.rows()
+        phase = rows["phase"]
+        sent = np.flatnonzero(rows["status"] <= LATE)
+        motion = np.flatnonzero(phase == MOTION)
+        m0 = int(motion[0]) if motion.size else len(phase)
+        spans = []
+        if mts_traj is not None:
+            before = sent[sent < m0]
+            # a row of the move-to-start samples it at row / rate; its settle, its end
+            t = [r / self.rate_hz if phase[r] == MOVE_TO_START else mts_traj.t_end
+                 for r in before[-1:]]
+            spans.append((mts_traj, t[0] if t else -math.inf) if not (sent >= m0).any()
+                         else (mts_traj, mts_traj.t_end))
+        after = sent[sent >= m0]
+        if not after.size:
+            spans.append((traj, -math.inf))
+        else:
+            # the motion's last tick samples its end exactly (k / rate may round below)
+            k = int(after[-1]) - m0
+            last = tick_count(traj.duration, self.rate_hz) - 1
+            spans.append((traj, traj.t_end if k >= last else traj.t0 + k / self.rate_hz))
+        return spans
 
     def _result(self, stopped, fault, stats, log, mts, **kwargs) -> StreamResult:
         """A :class:`StreamResult` that carries this streamer's tolerances."""

@@ -19,7 +19,7 @@ from trajgen.keyframes import KeyframeController
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.repair import TangentChange, repair_overshoot
 from trajgen.robot import Joint, Robot, Servo, load_robot
-from trajgen.splines import catmull_rom, hermite, linear, monotone
+from trajgen.splines import c2_spline, catmull_rom, hermite, linear, monotone
 from trajgen.retiming import retime
 from trajgen.timing import plan_times
 from trajgen.live import (LiveTrajectory, Refused, State, Switch, plan_stop,
@@ -37,7 +37,7 @@ __all__ = [
     "lerp", "nlerp", "slerp", "KeyframeController", "CheckReport", "OvershootReport",
     "Violation", "check_overshoot", "check_robot", "check_trajectory", "TangentChange",
     "repair_overshoot", "Joint", "Robot", "Servo", "load_robot", "PiecewiseCubic",
-    "catmull_rom", "hermite", "linear", "monotone", "plan_times", "retime",
+    "c2_spline", "catmull_rom", "hermite", "linear", "monotone", "plan_times", "retime",
     "LiveTrajectory", "Refused", "State", "Switch", "plan_stop", "plan_to_goal",
 ]
 from trajgen.live_stream import Arm, ArmState, LiveStreamer, StreamFault, live  # noqa: E402,F401  (issue 11, L2)

@@ -250,8 +250,123 @@ def linear(times: ArrayLike, positions: ArrayLike, *,
     return PiecewiseCubic(t, c, joint_names=joint_names, kind="linear")
 
 
+#: Fewest keyframes of a C2 spline: with two there is no inner knot to be continuous at
+#: (and the clamped curve would equal Catmull-Rom's).
+C2_MIN_KEYFRAMES = 3
+
+
+def c2_tangents(times: ArrayLike, positions: ArrayLike, ends: str = "clamped") -> np.ndarray:
+    """Knot velocities (K, J) rad/s that make the cubic Hermite spline C2: acceleration
+    continuous at every inner knot, from the tridiagonal system
+
+        h_i m_{i-1} + 2 (h_{i-1} + h_i) m_i + h_{i-1} m_{i+1}
+            = 3 (h_i d_{i-1} + h_{i-1} d_i)      (h_i = t_{i+1} - t_i, d_i = secant)
+
+    solved for all joints at once.  Ends: "clamped" m_0 = m_{K-1} = 0 (at rest, scipy's
+    bc_type="clamped"); "natural" zero acceleration at both ends (scipy's
+    bc_type="natural"; not Catmull-Rom's "natural", which reflects a phantom keyframe);
+    "loop" a closed sequence (last keyframe = first), periodic in position, velocity and
+    acceleration (scipy's bc_type="periodic").  At least :data:`C2_MIN_KEYFRAMES`.
+    """
+    t, p = _prepare(times, positions)
+    ends = choice(ends, "ends", ENDS)
+    K = t.size
+    if K < C2_MIN_KEYFRAMES:
+        raise InputError(f"a C2 spline needs at least {C2_MIN_KEYFRAMES} keyframes (with "
+                         f"{K} there is no inner knot to make acceleration continuous at)",
+                         key="keyframes", value=K,
+                         expected=f"at least {C2_MIN_KEYFRAMES} keyframes, or kind = "
+                                  "'catmull_rom' for two")
+    if ends == "loop":
+        _check_closed(t, p)
+    h = np.diff(t)
+    with np.errstate(over="ignore", invalid="ignore"):
+        d = _slopes(np.diff(p, axis=0), h)
+        if ends == "loop":
+            return _periodic_c2(h, d)
+        # Rows i = 0..K-1: sub[i] m_{i-1} + diag[i] m_i + sup[i] m_{i+1} = rhs[i].
+        sub, diag, sup = np.zeros(K), np.ones(K), np.zeros(K)
+        rhs = np.zeros_like(p)
+        sub[1:-1], diag[1:-1], sup[1:-1] = h[1:], 2 * (h[:-1] + h[1:]), h[:-1]
+        rhs[1:-1] = 3 * (h[1:, None] * d[:-1] + h[:-1, None] * d[1:])
+        if ends == "natural":                   # 2 m_0 + m_1 = 3 d_0, and mirrored
+            diag[0], sup[0], rhs[0] = 2.0, 1.0, 3 * d[0]
+            sub[-1], diag[-1], rhs[-1] = 1.0, 2.0, 3 * d[-1]
+        m = _tridiagonal(sub, diag, sup, rhs)
+    return _finite_tangents(m)
+
+
+def _finite_tangents(m: np.ndarray) -> np.ndarray:
+    if not np.isfinite(m).all():
+        k = int(np.argwhere(~np.isfinite(m))[0][0])
+        raise InputError("positions change too much for their time steps: the C2 "
+                         "tangents overflow", key=f"positions[{k}]", value=_row(m, k),
+                         expected="smaller position changes or longer time steps")
+    return m
+
+
+def _tridiagonal(sub, diag, sup, rhs):
+    """Solve the tridiagonal system (Thomas algorithm; the C2 matrix is strictly
+    diagonally dominant, so no pivoting): sub/diag/sup (n,), rhs (n, J) -> (n, J)."""
+    n = diag.size
+    c = np.empty(n)
+    x = np.empty_like(rhs)
+    c[0] = sup[0] / diag[0]
+    x[0] = rhs[0] / diag[0]
+    for i in range(1, n):
+        w = diag[i] - sub[i] * c[i - 1]
+        c[i] = sup[i] / w
+        x[i] = (rhs[i] - sub[i] * x[i - 1]) / w
+    for i in range(n - 2, -1, -1):
+        x[i] -= c[i] * x[i + 1]
+    return x
+
+
+def _periodic_c2(h, d):
+    """C2 tangents of a closed sequence: the cyclic tridiagonal system over the K - 1
+    distinct knots (knot K-1 is knot 0), solved by Sherman-Morrison; (K, J)."""
+    n = h.size                                   # distinct knots
+    hp = np.roll(h, 1)                           # h_{i-1}, wrapping
+    dp = np.roll(d, 1, axis=0)
+    sub, diag, sup = h.copy(), 2 * (hp + h), hp.copy()
+    rhs = 3 * (h[:, None] * dp + hp[:, None] * d)
+    if n == 2:                                   # both neighbours are the same knot
+        a = np.array([[diag[0], sub[0] + sup[0]], [sub[1] + sup[1], diag[1]]])
+        m = np.linalg.solve(a, rhs)
+    else:
+        corner_low, corner_high = sub[0], sup[-1]     # m_{n-1} in row 0, m_0 in row n-1
+        gamma = -diag[0]
+        bb = diag.copy()
+        bb[0] -= gamma
+        bb[-1] -= corner_low * corner_high / gamma
+        u = np.zeros(n)
+        u[0], u[-1] = gamma, corner_high
+        y = _tridiagonal(sub, bb, sup, rhs)
+        z = _tridiagonal(sub, bb, sup, u[:, None])[:, 0]
+        v_dot = lambda a: a[0] + corner_low / gamma * a[-1]     # noqa: E731
+        m = y - np.outer(z, v_dot(y)) / (1.0 + v_dot(z))
+    return _finite_tangents(np.vstack([m, m[:1]]))
+
+
+def c2_spline(times: ArrayLike, positions: ArrayLike, ends: str = "clamped", *,
+              joint_names: Sequence[str] | None = None) -> PiecewiseCubic:
+    """The cubic spline through every keyframe with continuous position, velocity and
+    acceleration (C2), kind "c2"; times (K,) s, positions (K, J) rad, K >= 3.
+
+    Global: moving one keyframe changes the whole curve (Catmull-Rom changes two
+    segments each side), and it overshoots keyframe brackets more.  ends: "clamped" (at
+    rest, the default), "natural" (zero acceleration at both ends, as scipy's
+    ``bc_type="natural"``; Catmull-Rom's "natural" is a reflected phantom keyframe
+    instead), "loop" (closed, periodic).  See :func:`c2_tangents`.
+    """
+    t, p = _prepare(times, positions)
+    m = c2_tangents(t, p, ends)
+    return PiecewiseCubic.from_hermite(t, p, m, joint_names=joint_names,
+                                       periodic=(ends == "loop"), kind="c2")
+
+
 #: Interpolation kinds by the name a motion file uses for them.
-SPLINE_KINDS = ("catmull_rom", "hermite", "monotone", "linear")
+SPLINE_KINDS = ("catmull_rom", "hermite", "monotone", "linear", "c2")
 
 
 def build(kind: str, times: ArrayLike, positions: ArrayLike,
@@ -263,7 +378,8 @@ def build(kind: str, times: ArrayLike, positions: ArrayLike,
 
     kind: one of :data:`SPLINE_KINDS`.  velocities (K, J) rad/s: required for
     ``hermite``, unused by the others.  ends, tension and still_holds (Catmull-Rom only)
-    as the constructors take them.  ``hermite`` takes its end velocities from the
+    as the constructors take them (``c2`` takes ends, with its own "natural": zero end
+    acceleration).  ``hermite`` takes its end velocities from the
     keyframes, so ends is "clamped" (as given) or "loop" (a closed loop); ``linear`` has
     no end tangents and takes only "clamped".
     """
@@ -274,6 +390,8 @@ def build(kind: str, times: ArrayLike, positions: ArrayLike,
                            joint_names=joint_names)
     if kind == "monotone":
         return monotone(times, positions, ends, joint_names=joint_names)
+    if kind == "c2":
+        return c2_spline(times, positions, ends, joint_names=joint_names)
     if kind == "linear":
         if ends != "clamped":
             raise InputError("a linear path has no end tangents", key="ends", value=ends,

@@ -1,0 +1,193 @@
+"""The C2 spline (kind "c2"): scipy's CubicSpline is the oracle for every end condition;
+the exact checker finds no acceleration jump at an inner knot; motion files build, refuse
+and write it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.interpolate import CubicSpline
+
+import trajgen as tg
+from trajgen.check import check_trajectory, knot_accelerations
+from trajgen.errors import ConfigError, InputError
+from trajgen.motion import load_motion, write_motion
+
+ROBOTS = Path(__file__).resolve().parents[1] / "configs" / "robots"
+BC_TYPE = {"clamped": "clamped", "natural": "natural", "loop": "periodic"}
+
+
+def _keyframes(seed, K, J, ends, spread=(0.05, 2.0)):
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(*spread, K)) - 0.7
+    p = rng.normal(size=(K, J)) * 2.0
+    if ends == "loop":
+        p[-1] = p[0]
+    return t, p
+
+
+def _agrees_with_scipy(t, p, ends):
+    traj = tg.c2_spline(t, p, ends)
+    oracle = CubicSpline(t, p, bc_type=BC_TYPE[ends])
+    ts = np.concatenate([t, np.linspace(t[0], t[-1], 997)])
+    for d in range(3):
+        ours, theirs = traj(ts, d), oracle(ts, d)
+        scale = 1.0 + np.abs(theirs).max()
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12 * scale,
+                                   err_msg=f"derivative {d}, ends {ends}")
+    return traj
+
+
+@pytest.mark.parametrize("ends", ["clamped", "natural", "loop"])
+@pytest.mark.parametrize("K", [3, 4, 9, 60])
+def test_c2_equals_scipy_cubic_spline_with_the_same_end_condition(ends, K):
+    t, p = _keyframes(K, K, 7, ends)
+    traj = _agrees_with_scipy(t, p, ends)
+    assert traj.kind == "c2" and traj.periodic == (ends == "loop")
+    np.testing.assert_allclose(traj(t), p, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), K=st.integers(3, 25), J=st.integers(1, 12),
+       ends=st.sampled_from(["clamped", "natural", "loop"]))
+def test_c2_equals_scipy_on_random_uneven_keyframes(seed, K, J, ends):
+    _agrees_with_scipy(*_keyframes(seed, K, J, ends), ends)
+
+
+@pytest.mark.parametrize("ends", ["clamped", "natural", "loop"])
+def test_the_checker_finds_no_acceleration_jump_at_any_inner_knot(ends):
+    t, p = _keyframes(3, 40, 6, ends, spread=(0.01, 3.0))
+    traj = tg.c2_spline(t, p, ends)
+    jumps = check_trajectory(traj, brackets=False,
+                             max_acceleration_jump=0.0).select("acceleration_jump")
+    inner = (jumps.column("time") > t[0]) & (jumps.column("time") < t[-1])
+    assert not inner.any(), jumps.table()
+    if ends == "loop":                  # the wrap knot is continuous too
+        assert jumps.ok
+    arriving, leaving = knot_accelerations(traj)
+    np.testing.assert_allclose(leaving, arriving, atol=1e-9 * (1 + np.abs(arriving).max()))
+    # Catmull-Rom through the same keyframes jumps at (nearly) every inner knot.
+    cr = check_trajectory(tg.catmull_rom(t, p, ends), brackets=False,
+                          max_acceleration_jump=0.0).select("acceleration_jump")
+    assert cr.count("acceleration_jump") > 30 * 6
+
+
+def test_the_ends_mean_what_they_say():
+    t, p = _keyframes(5, 8, 3, "clamped")
+    clamped, natural = tg.c2_spline(t, p), tg.c2_spline(t, p, "natural")
+    np.testing.assert_allclose(clamped(t[[0, -1]], 1), 0.0, atol=1e-12)   # at rest
+    np.testing.assert_allclose(natural(t[[0, -1]], 2), 0.0, atol=1e-10)   # no acceleration
+    # not Catmull-Rom's "natural" (end tangent = end secant)
+    cr = tg.catmull_rom(t, p, "natural")
+    assert not np.allclose(natural.velocities_out[0], cr.velocities_out[0])
+    closed = tg.c2_spline(t, np.vstack([p[:-1], p[:1]]), "loop")
+    np.testing.assert_allclose(closed(t[-1] + 0.3), closed(t[0] + 0.3), atol=1e-12)
+
+
+def test_a_moved_keyframe_changes_the_whole_c2_curve_but_only_nearby_catmull_rom():
+    t, p = _keyframes(8, 12, 1, "clamped")
+    moved = p.copy()
+    moved[6] += 0.5
+    c2_diff = np.abs(tg.c2_spline(t, moved).coeffs - tg.c2_spline(t, p).coeffs).max(axis=(1, 2))
+    cr_diff = np.abs(tg.catmull_rom(t, moved).coeffs
+                     - tg.catmull_rom(t, p).coeffs).max(axis=(1, 2))
+    assert (c2_diff > 1e-9).all()
+    assert set(np.flatnonzero(cr_diff > 1e-12)) == {4, 5, 6, 7}
+
+
+def test_too_few_keyframes_bad_ends_and_open_loops_are_input_errors():
+    with pytest.raises(InputError) as err:
+        tg.c2_spline([0.0, 1.0], [[0.0], [1.0]])
+    assert err.value.key == "keyframes" and err.value.value == 2
+    assert "at least 3" in str(err.value)
+    with pytest.raises(InputError) as err:
+        tg.c2_spline([0.0, 1.0, 2.0], [0.0, 1.0, 0.0], "pinned")
+    assert err.value.key == "ends"
+    with pytest.raises(InputError) as err:
+        tg.c2_spline([0.0, 1.0, 2.0], [0.0, 1.0, 0.5], "loop")
+    assert err.value.key == "positions[-1]"
+    with pytest.raises(InputError) as err:
+        tg.c2_spline([0.0, 1.0, 1.0], [0.0, 1.0, 0.5])
+    assert err.value.key.startswith("times")
+    with pytest.raises(InputError) as err:
+        tg.c2_spline([0.0, 1e-300, 1.0], [0.0, 1e300, 0.5])
+    assert err.value.key.startswith("positions")
+
+
+def _motion(tmp_path, body, name="c2.toml"):
+    path = tmp_path / name
+    path.write_text(f'robot = "{(ROBOTS / "wx250s.toml").as_posix()}"\n' + body)
+    return path
+
+
+FRAMES = "".join(f"[[keyframes]]\ntime = {t}\npositions = [{q}, 0.1, -0.2, 0, {-q}, 0.3]\n"
+                 for t, q in ((0.0, 0.0), (1.0, 0.5), (1.7, 0.2), (3.0, 0.6), (4.0, 0.0)))
+
+
+@pytest.mark.parametrize("ends", ["clamped", "natural"])
+def test_a_motion_file_with_kind_c2_builds_and_writes_back_as_c2(tmp_path, ends):
+    motion = load_motion(_motion(tmp_path, f'kind = "c2"\nends = "{ends}"\n' + FRAMES))
+    assert motion.kind == "c2" and motion.trajectory.kind == "c2"
+    expected = tg.c2_spline(motion.times, motion.positions, ends)
+    np.testing.assert_array_equal(motion.trajectory.coeffs, expected.coeffs)
+    written = write_motion(tmp_path / "out.toml", motion)
+    assert 'kind = "c2"' in written.read_text()
+    assert "velocities" not in written.read_text()
+    again = load_motion(written)
+    assert again.kind == "c2" and again.ends == ends and again.trajectory.kind == "c2"
+    np.testing.assert_array_equal(again.times, motion.times)
+    np.testing.assert_allclose(again.trajectory.coeffs, motion.trajectory.coeffs,
+                               rtol=0, atol=1e-12)
+
+
+def test_a_looped_c2_motion_and_playback_build(tmp_path):
+    closed = FRAMES.replace("time = 4.0\npositions = [0.0, 0.1, -0.2, 0, -0.0, 0.3]",
+                            "time = 4.0\npositions = [0.0, 0.1, -0.2, 0, -0.0, 0.3]")
+    motion = load_motion(_motion(tmp_path, 'kind = "c2"\nends = "loop"\n' + closed))
+    assert motion.trajectory.periodic and motion.trajectory.kind == "c2"
+    played = load_motion(_motion(tmp_path, 'kind = "c2"\nplayback = "pingpong"\ncycles = 2\n'
+                                 + FRAMES, "pp.toml"))
+    assert played.trajectory.kind == "c2" and played.times.size == 17
+
+
+@pytest.mark.parametrize("extra, key, says", [
+    ("tension = 0.5\n", "tension", "catmull_rom"),
+    ('held_joints = "swing"\n', "held_joints", "catmull_rom"),
+])
+def test_catmull_rom_settings_with_c2_are_config_errors(tmp_path, extra, key, says):
+    with pytest.raises(ConfigError) as err:
+        load_motion(_motion(tmp_path, 'kind = "c2"\n' + extra + FRAMES))
+    assert err.value.key == key and says in str(err.value)
+
+
+def test_velocities_and_too_few_keyframes_with_c2_are_config_errors(tmp_path):
+    with_vel = FRAMES.replace("positions", "velocities = [0, 0, 0, 0, 0, 0]\npositions")
+    with pytest.raises(ConfigError) as err:
+        load_motion(_motion(tmp_path, 'kind = "c2"\n' + with_vel))
+    assert "hermite" in str(err.value)
+    two = "".join(FRAMES.split("[[keyframes]]\n")[i] and "[[keyframes]]\n"
+                  + FRAMES.split("[[keyframes]]\n")[i] for i in (1, 2))
+    with pytest.raises(ConfigError) as err:
+        load_motion(_motion(tmp_path, 'kind = "c2"\n' + two))
+    assert err.value.key == "keyframes" and "at least 3" in str(err.value)
+
+
+def test_untimed_waypoints_with_c2_say_which_kinds_plan_times(tmp_path):
+    untimed = "".join(line for line in FRAMES.splitlines(keepends=True)
+                      if not line.startswith("time"))
+    with pytest.raises(ConfigError) as err:
+        load_motion(_motion(tmp_path, 'kind = "c2"\n' + untimed))
+    text = str(err.value)
+    assert err.value.key == "keyframes" and "catmull_rom" in text and "hermite" in text
+
+
+def test_c2_spline_is_exported_and_built_by_name():
+    from trajgen.splines import SPLINE_KINDS, build
+
+    assert "c2" in SPLINE_KINDS and "c2_spline" in tg.__all__
+    t, p = _keyframes(1, 5, 2, "clamped")
+    np.testing.assert_array_equal(build("c2", t, p, ends="natural").coeffs,
+                                  tg.c2_spline(t, p, "natural").coeffs)

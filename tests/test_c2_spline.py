@@ -127,7 +127,7 @@ FRAMES = "".join(f"[[keyframes]]\ntime = {t}\npositions = [{q}, 0.1, -0.2, 0, {-
                  for t, q in ((0.0, 0.0), (1.0, 0.5), (1.7, 0.2), (3.0, 0.6), (4.0, 0.0)))
 
 
-@pytest.mark.parametrize("ends", ["clamped", "natural"])
+@pytest.mark.parametrize("ends", ["clamped", "natural", "loop"])
 def test_a_motion_file_with_kind_c2_builds_and_writes_back_as_c2(tmp_path, ends):
     motion = load_motion(_motion(tmp_path, f'kind = "c2"\nends = "{ends}"\n' + FRAMES))
     assert motion.kind == "c2" and motion.trajectory.kind == "c2"
@@ -144,9 +144,8 @@ def test_a_motion_file_with_kind_c2_builds_and_writes_back_as_c2(tmp_path, ends)
 
 
 def test_a_looped_c2_motion_and_playback_build(tmp_path):
-    closed = FRAMES.replace("time = 4.0\npositions = [0.0, 0.1, -0.2, 0, -0.0, 0.3]",
-                            "time = 4.0\npositions = [0.0, 0.1, -0.2, 0, -0.0, 0.3]")
-    motion = load_motion(_motion(tmp_path, 'kind = "c2"\nends = "loop"\n' + closed))
+    # FRAMES ends where it starts: a closed sequence
+    motion = load_motion(_motion(tmp_path, 'kind = "c2"\nends = "loop"\n' + FRAMES))
     assert motion.trajectory.periodic and motion.trajectory.kind == "c2"
     played = load_motion(_motion(tmp_path, 'kind = "c2"\nplayback = "pingpong"\ncycles = 2\n'
                                  + FRAMES, "pp.toml"))

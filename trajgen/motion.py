@@ -3,8 +3,9 @@
 A motion file names its robot config (:mod:`trajgen.robot`) and lists keyframes::
 
     robot = "../robots/wx250s.toml"    # relative to this file
-    kind = "catmull_rom"               # catmull_rom | hermite | monotone | linear
-    ends = "clamped"                   # clamped | natural | loop
+    kind = "catmull_rom"               # catmull_rom | hermite | monotone | linear | c2
+    ends = "clamped"                   # clamped | natural | loop (c2: natural = zero
+                                       # end acceleration, see trajgen.splines.c2_spline)
     tension = 0.0                      # catmull_rom only, 0..1
     held_joints = "still"              # catmull_rom only: "still" | "swing" (see below)
     units = "rad"                      # or "deg" for positions and velocities
@@ -446,7 +447,7 @@ def write_motion(path: str | Path, motion: Motion, trajectory: PiecewiseCubic | 
     every float written to its last bit.
 
     A curve its kind's rule rebuilds from its knots (``catmull_rom``, ``monotone``,
-    ``linear`` with the motion's ends and tension) is written as that kind; any other
+    ``linear``, ``c2`` with the motion's ends and tension) is written as that kind; any other
     (repaired tangents, a planner's knots) as ``hermite`` with a velocity at every knot.
     The robot is named by its path relative to the new file.  Returns the path written.
     """

@@ -2,7 +2,10 @@
 
 Catmull-Rom overshoots where a keyframe's neighbours are uneven; :func:`repair_overshoot`
 gives the keyframes whose tangent causes it the Fritsch-Carlson (PCHIP) tangent and keeps
-every other tangent as it was.
+every other tangent as it was.  A C2 curve (kind "c2") overshoots more, and a limited
+tangent reshapes the segment on each side of its keyframe, so the acceleration is no
+longer continuous at that keyframe and its two neighbours: each change names those
+keyframes (:attr:`TangentChange.acceleration_breaks`).
 """
 
 from __future__ import annotations
@@ -19,7 +22,12 @@ from trajgen.splines import monotone_tangents, pchip_end_tangent
 
 @dataclass(frozen=True)
 class TangentChange:
-    """One keyframe tangent replaced by :func:`repair_overshoot` (rad/s)."""
+    """One keyframe tangent replaced by :func:`repair_overshoot` (rad/s).
+
+    acceleration_breaks: the keyframes (this one or a neighbour) where this joint's
+    acceleration was continuous before the repair and jumps after it, because this
+    tangent reshaped the segments on both sides; empty for a curve that was not C2
+    there (Catmull-Rom's acceleration jumps at every keyframe anyway)."""
 
     joint: int
     joint_name: str | None
@@ -28,11 +36,13 @@ class TangentChange:
     old_in: float
     old_out: float
     new: float
+    acceleration_breaks: tuple[int, ...] = ()
 
     def to_dict(self) -> dict:
         return {"joint": self.joint_name if self.joint_name is not None else str(self.joint),
                 "keyframe": self.keyframe, "time": self.time, "old_in": self.old_in,
-                "old_out": self.old_out, "new": self.new}
+                "old_out": self.old_out, "new": self.new,
+                "acceleration_breaks": list(self.acceleration_breaks)}
 
 
 def _limited_tangents(traj: PiecewiseCubic) -> np.ndarray:
@@ -80,6 +90,11 @@ def repair_overshoot(traj: PiecewiseCubic, *, tolerance: float = 1e-9):
     (PCHIP) tangent, on both of its sides; all other tangents stay.  Re-checks and
     repeats until clean (each round replaces at least one tangent and an all-PCHIP curve
     is monotone, so it ends in at most K rounds).
+
+    The repaired curve is kind "hermite" (its tangents follow no one rule any more).  A
+    limited tangent of a C2 curve gives up continuous acceleration at its keyframe and
+    the two next to it: each change lists the keyframes where that happened
+    (:attr:`TangentChange.acceleration_breaks`, found by the exact checker).
 
     Returns (repaired trajectory, list of :class:`TangentChange`).
     """
@@ -130,8 +145,35 @@ def repair_overshoot(traj: PiecewiseCubic, *, tolerance: float = 1e-9):
         current = PiecewiseCubic.from_hermite(t, p, v_out, v_in, joint_names=traj.joint_names,
                                               periodic=traj.periodic, kind="hermite")
     names = traj.joint_names
+    broken = _jumping_knots(current) & ~_jumping_knots(traj) if changed.any() else changed
     changes = [TangentChange(int(j), names[j] if names else None, int(k), float(t[k]),
-                             float(old_in[k, j]), float(old_out[k, j]), float(v_out[k, j]))
+                             float(old_in[k, j]), float(old_out[k, j]), float(v_out[k, j]),
+                             _near(broken[:, j], int(k), traj.periodic))
                for k, j in zip(*np.nonzero(changed))
                if not (traj.periodic and k == K - 1)]
     return current, changes
+
+
+def _jumping_knots(traj: PiecewiseCubic) -> np.ndarray:
+    """(K, J) True where the acceleration jumps at a knot between two segments (any jump
+    the exact checker reports beyond rounding; the ends from rest excluded, the wrap knot
+    of a loop included as knot 0)."""
+    K = traj.times.size
+    jumps = check_trajectory(traj, brackets=False,
+                             max_acceleration_jump=0.0).select("acceleration_jump")
+    knot = np.searchsorted(traj.times, jumps.column("time"))
+    joint = jumps.column("joint")
+    between = (knot > 0) & (knot < K - 1) if not traj.periodic else knot < K - 1
+    out = np.zeros((K, traj.n_joints), bool)
+    out[knot[between], joint[between]] = True
+    return out
+
+
+def _near(broken: np.ndarray, k: int, periodic: bool) -> tuple[int, ...]:
+    """The keyframes among k - 1, k, k + 1 (wrapping in a loop) marked in broken (K,)."""
+    K = broken.size
+    if periodic:
+        around = sorted({(k + d) % (K - 1) for d in (-1, 0, 1)})
+    else:
+        around = [i for i in (k - 1, k, k + 1) if 0 <= i < K]
+    return tuple(i for i in around if broken[i])

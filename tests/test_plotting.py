@@ -108,6 +108,79 @@ def test_limit_crossings_are_shaded_and_explained_on_the_velocity_and_accelerati
     assert plotting.VELOCITY_JUMP in _legend(fig)
 
 
+def _jerk_robot(tmp_path, limited=("waist", "elbow"), jerk=30.0, jump=2.0):
+    """wx250s with max_jerk and max_acceleration_jump on the joints ``limited``."""
+    text = ROBOT.read_text().replace('"../../sim/', f'"{(ROOT / "sim").as_posix()}/')
+    for name in limited:
+        head = f'name = "{name}"\n'
+        assert head in text
+        text = text.replace(head, head + f"max_jerk = {jerk}\nmax_acceleration_jump = {jump}\n")
+    path = tmp_path / "jerk_robot.toml"
+    path.write_text(text)
+    return path
+
+
+def _jerk_plotted(monkeypatch, tmp_path, motion, robot):
+    figures = _kept(monkeypatch, "trajectory_figure")
+    assert main(["plot", str(motion), "--robot", str(robot), "-o",
+                 str(tmp_path / "p.png")]) == 0
+    (fig,) = figures
+    return fig
+
+
+def test_a_robot_with_a_jerk_limit_gets_a_jerk_panel_with_its_violations(monkeypatch,
+                                                                           tmp_path):
+    robot = _jerk_robot(tmp_path)
+    motion = _fast_motion(tmp_path, "catmull_rom")
+    fig = _jerk_plotted(monkeypatch, tmp_path, motion, robot)
+    _assert_legend_explains_every_mark(fig)
+    axes = np.array(fig.axes).reshape(-1, 4)
+    assert axes[0, 3].get_title(loc="left").startswith("jerk")
+    traj = tg.catmull_rom([0.0, 0.4, 1.0], np.array([[0, 0, 0, 0, 0, 0],
+                                                     [1.5, 0, 0.5, 0, 0, 0],
+                                                     [0, 0, 1.7, 0, 0, 0]], float))
+    for j, limited in enumerate([True, False, True, False, False, False]):
+        ax = axes[j, 3]
+        (steps,) = [p for p in ax.patches if p.get_label() == plotting.TRAJECTORY]
+        # the step heights are the exact jerk 6 c3 of each segment
+        np.testing.assert_allclose(steps.get_data().values, 6 * traj.coeffs[:, 3, j],
+                                   atol=1e-9)
+        lines = [line for line in ax.lines if line.get_label() == plotting.LIMIT]
+        peaks = [line for line in ax.lines if line.get_label() == plotting.LIMIT_PEAK]
+        shaded = [c for c in ax.collections if c.get_label() == plotting.LIMIT_CROSSED]
+        over = bool(np.any(np.abs(6 * traj.coeffs[:, 3, j]) > 30.0))
+        assert bool(lines) == limited and bool(peaks) == (limited and over)
+        assert bool(shaded) == (limited and over)
+        # acceleration jumps above the bound are marked where the robot bounds them
+        jumps = [c for c in axes[j, 2].collections
+                 if c.get_label() == plotting.ACCELERATION_JUMP]
+        assert bool(jumps) == (limited and bool(np.any(traj.coeffs[:, :, j])))
+    assert {plotting.ACCELERATION_JUMP, plotting.LIMIT_PEAK} <= set(_legend(fig))
+    # without a jerk limit the figure keeps its three columns
+    fig = _plotted(monkeypatch, tmp_path, motion)
+    assert len(fig.axes) == 3 * 6 and plotting.ACCELERATION_JUMP not in _legend(fig)
+
+
+def test_a_c2_motion_marks_no_acceleration_jump_at_its_inner_keyframes(monkeypatch, tmp_path):
+    robot = _jerk_robot(tmp_path, limited=("waist", "shoulder", "elbow", "forearm_roll",
+                                           "wrist_angle", "wrist_rotate"), jerk=1e6,
+                        jump=0.0)
+    text = (MOTIONS / "wave_overshoot.toml").read_text().replace(
+        'kind = "catmull_rom"', 'kind = "c2"').replace('"../robots/', f'"{ROBOT.parent}/')
+    motion = tmp_path / "wave_c2.toml"
+    motion.write_text(text)
+    fig = _jerk_plotted(monkeypatch, tmp_path, motion, robot)
+    _assert_legend_explains_every_mark(fig)
+    axes = np.array(fig.axes).reshape(-1, 4)
+    marked = [c for ax in axes[:, 2] for c in ax.collections
+              if c.get_label() == plotting.ACCELERATION_JUMP]
+    assert marked                        # it starts and stops from rest with acceleration
+    for c in marked:
+        # only the start and the end, never an inner keyframe
+        xs = sorted({round(float(seg[0][0]), 9) for seg in c.get_segments()})
+        assert xs in ([0.0], [5.75], [0.0, 5.75])
+
+
 def test_a_joint_name_in_red_is_explained_in_red(monkeypatch, tmp_path):
     fig = _plotted(monkeypatch, tmp_path, MOTIONS / "elbow_limit.toml")
     axes = np.array(fig.axes).reshape(-1, 3)

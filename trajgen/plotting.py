@@ -1,5 +1,5 @@
-"""Figures: a trajectory (position, velocity and acceleration per joint, keyframes marked,
-limits drawn and overshoot shaded) and a run (commanded vs measured, the tracking error,
+"""Figures: a trajectory (position, velocity and acceleration per joint, and jerk where a
+jerk limit is given; keyframes marked, limits drawn and overshoot shaded) and a run (commanded vs measured, the tracking error,
 the tool-tip path).  matplotlib is imported here only, with the Agg backend, so nothing
 else in trajgen pays for it or needs a display.
 
@@ -43,6 +43,7 @@ TRAJECTORY, MEASURED, KEYFRAME, KEYFRAME_TIME = ("trajectory", "measured", "keyf
                                                  "keyframe time")
 LIMIT, LIMIT_CROSSED, LIMIT_PEAK = "limit", "limit crossed", "limit peak"
 VELOCITY_JUMP = "velocity jump (leaving vs arriving)"
+ACCELERATION_JUMP = "acceleration jump (leaving vs arriving)"
 BRACKET, OVERSHOOT, BRACKET_PEAK = ("keyframe bracket", "outside the bracket (overshoot)",
                                     "bracket peak")
 RED_NAME = "joint name in red: it has a violation"
@@ -52,7 +53,7 @@ ERROR = "tracking error (measured − commanded)"
 SWITCH_MARK, REFUSAL_MARK, STOP_MARK = "switch", "refused change", "stop"
 START, END, BASE = "start", "end", "base"
 _ORDER = (TRAJECTORY, COMMANDED, MEASURED, KEYFRAME, KEYFRAME_TIME, LIMIT, "timing limit",
-          LIMIT_CROSSED, LIMIT_PEAK, VELOCITY_JUMP, BRACKET, OVERSHOOT, BRACKET_PEAK,
+          LIMIT_CROSSED, LIMIT_PEAK, VELOCITY_JUMP, ACCELERATION_JUMP, BRACKET, OVERSHOOT, BRACKET_PEAK,
           MOVE_TO_START_BAND, ERROR, SWITCH_MARK, STOP_MARK, REFUSAL_MARK, START, END, BASE,
           RED_NAME)
 
@@ -140,9 +141,9 @@ def _figure_legend(fig, axes, *, red_name: bool = False, ncol: int = 7):
 def trajectory_figure(traj: PiecewiseCubic, *, report: CheckReport | None = None,
                       lower=None, upper=None, max_velocity=None, max_acceleration=None,
                       timing_speed: float | None = None, title: str = "", measured=None,
-                      keyframes=None):
+                      keyframes=None, max_jerk=None):
     """The matplotlib figure of traj: one row per joint; columns position, velocity,
-    acceleration (the caller closes it).
+    acceleration and, when ``max_jerk`` is given, jerk (the caller closes it).
 
     lower/upper/max_*: (J,) limits drawn as red dashed lines, where the curve crosses one
     shaded red.  timing_speed: the speed factor a motion without times was timed with
@@ -153,7 +154,11 @@ def trajectory_figure(traj: PiecewiseCubic, *, report: CheckReport | None = None
     joint with a violation is red.  measured: optional (times (N,), positions (N, J))
     drawn over the positions.  keyframes: optional (times (K,), positions (K, J)) to
     mark; default: every knot (a planner may add knots between keyframes, which are then
-    not marked).  Every mark drawn has one entry in the figure's legend.
+    not marked).  max_jerk: (J,) rad/s^3 (inf: no limit on that joint, as
+    Robot.max_jerk): adds the jerk panel, a cubic's jerk 6 c3 constant on each segment,
+    with its limit lines and the report's jerk violations marked; the report's
+    acceleration jumps are marked on the acceleration panel either way.  Every mark
+    drawn has one entry in the figure's legend.
     """
     # the bounds a run accepts: beyond them the time axis overflows (NaN limits, warnings)
     check_duration(traj.duration, key="traj.duration")
@@ -164,12 +169,13 @@ def trajectory_figure(traj: PiecewiseCubic, *, report: CheckReport | None = None
     ts = _dense_times(traj, max(16, min(256, 4000 // max(1, traj.n_segments))))
     q, dq, ddq = traj(ts), traj(ts, 1), traj(ts, 2)
     keys_t, keys_q = (traj.times, traj.positions) if keyframes is None else keyframes
-    fig = plt.figure(figsize=(14, 1.9 * J + 1.6), layout="constrained")
-    axes = fig.subplots(J, 3, sharex=True, squeeze=False)
+    jerk = max_jerk is not None
+    fig = plt.figure(figsize=(18 if jerk else 14, 1.9 * J + 1.6), layout="constrained")
+    axes = fig.subplots(J, 4 if jerk else 3, sharex=True, squeeze=False)
     bad_segments = _bad_segments(report, J, traj.n_segments)
     any_red = False
     for j in range(J):
-        ax_q, ax_v, ax_a = axes[j]
+        ax_q, ax_v, ax_a = axes[j][:3]
         for ax in axes[j]:
             for kt in keys_t:
                 ax.axvline(kt, color=_COLORS["key_time"], lw=0.5, alpha=0.4,
@@ -182,7 +188,7 @@ def trajectory_figure(traj: PiecewiseCubic, *, report: CheckReport | None = None
             shown.append(np.asarray(measured[1])[:, j])
         ax_q.plot(keys_t, keys_q[:, j], "o", color=_COLORS["key"], ms=3.5, label=KEYFRAME)
         _shade_brackets(ax_q, traj, j, bad_segments.get(j, ()))
-        _mark_peaks(axes[j], report, j)
+        _mark_peaks(axes[j], report, j, traj)
         for bound, side in ((lower, -1.0), (upper, 1.0)):
             if bound is not None:
                 ax_q.axhline(bound[j], color=_COLORS["limit"], ls="--", lw=1.0, label=LIMIT)
@@ -208,6 +214,8 @@ def trajectory_figure(traj: PiecewiseCubic, *, report: CheckReport | None = None
                     ax.fill_between(ts, y, np.clip(y, -lim[j], lim[j]), where=crossed,
                                     color=_COLORS["over"], alpha=0.45, lw=0,
                                     label=LIMIT_CROSSED)
+        if jerk:
+            _jerk_panel(axes[j][3], traj, j, max_jerk[j])
         limits = [b[j] for b in (lower, upper) if b is not None]
         _focus(ax_q, np.concatenate(shown), limits)
         _note_off_scale(ax_q, limits)
@@ -219,7 +227,7 @@ def trajectory_figure(traj: PiecewiseCubic, *, report: CheckReport | None = None
             ax.grid(True, alpha=0.25)
             ax.tick_params(labelsize=8)
     for ax, label in zip(axes[0], ("position (rad)", "velocity (rad/s)",
-                                   "acceleration (rad/s²)")):
+                                   "acceleration (rad/s²)", "jerk (rad/s³)")):
         ax.set_title(label, fontsize=10, loc="left")
     for ax in axes[-1]:
         ax.set_xlabel("time (s)", fontsize=9)
@@ -265,13 +273,63 @@ def _note_off_scale(ax, limits):
                     color=_COLORS["limit"])
 
 
-def _mark_peaks(row_axes, report, j):
+def _jerk_panel(ax, traj, j, limit):
+    """Joint j's jerk, 6 c3, constant on each segment (drawn as steps), its limit lines
+    where it has one (``limit`` finite, rad/s^3) and, shaded, the segments beyond it."""
+    jerk = 6.0 * traj.coeffs[:, 3, j]
+    ax.stairs(jerk, traj.times, color=_COLORS["curve"], lw=1.2, baseline=None,
+              label=TRAJECTORY)
+    if limit is None or not np.isfinite(limit):
+        return
+    for b in (limit, -limit):
+        ax.axhline(b, color=_COLORS["limit"], ls="--", lw=1.0, label=LIMIT)
+    over = np.abs(jerk) > limit
+    if over.any():
+        edges = np.repeat(traj.times, 2)[1:-1]                 # each segment's two ends
+        y = np.repeat(jerk, 2)
+        ax.fill_between(edges, y, np.clip(y, -limit, limit), where=np.repeat(over, 2),
+                        color=_COLORS["over"], alpha=0.45, lw=0, label=LIMIT_CROSSED)
+
+
+def _acceleration_sides(traj, times):
+    """(arriving, leaving) acceleration (N, J) at the knots at ``times``: zero beyond the
+    ends of an open curve (it starts and stops at rest), wrapped on a loop."""
+    K = traj.times.size
+    k = np.searchsorted(traj.times, times)
+    arriving_ends, leaving_starts = traj.segment_ends(2), traj.planes(2)[0]
+    zero = np.zeros((1, traj.n_joints))
+    before = arriving_ends[-1:] if traj.periodic else zero
+    arriving = np.vstack([before, arriving_ends])[k]
+    leaving = np.vstack([leaving_starts, leaving_starts[:1] if traj.periodic else zero])
+    return arriving, leaving[np.minimum(k, K - 1)]
+
+
+def _mark_peaks(row_axes, report, j, traj):
     """A marker at the peak of every violation of joint j, on the panel of its kind:
-    bracket and position on the position panel, velocity (and velocity jumps) and
-    acceleration on theirs."""
+    bracket and position on the position panel, velocity (and velocity jumps),
+    acceleration (and acceleration jumps, from arriving to leaving) and jerk on
+    theirs."""
     if report is None:
         return
-    ax_q, ax_v, ax_a = row_axes
+    ax_q, ax_v, ax_a = row_axes[:3]
+    ax_j = row_axes[3] if len(row_axes) > 3 else None
+    sub = report.select("acceleration_jump")
+    mine = sub.column("joint") == j
+    if mine.any():
+        times = sub.column("time")[mine]
+        arriving, leaving = _acceleration_sides(traj, times)
+        ax_a.vlines(times, arriving[:, j], leaving[:, j], color=_COLORS["limit"], lw=1.5,
+                    label=ACCELERATION_JUMP)
+        ax_a.plot(times, leaving[:, j], "D", ms=5, color=_COLORS["limit"], mec="black",
+                  mew=0.5, ls="none", label=ACCELERATION_JUMP)
+    if ax_j is not None:
+        sub = report.select("jerk")
+        mine = sub.column("joint") == j
+        if mine.any():
+            seg = sub.column("segment")[mine]
+            mid = 0.5 * (traj.times[seg] + traj.times[seg + 1])
+            ax_j.plot(mid, sub.column("value")[mine], "X", ms=7, color=_COLORS["limit"],
+                      mec="black", mew=0.5, ls="none", label=LIMIT_PEAK)
     for kind, ax, marker, color, label in (
             ("bracket", ax_q, "v", _COLORS["bracket"], BRACKET_PEAK),
             ("position", ax_q, "X", _COLORS["limit"], LIMIT_PEAK),

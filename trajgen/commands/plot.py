@@ -40,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
                               lower=robot.lower, upper=robot.upper,
                               max_velocity=robot.max_velocity,
                               max_acceleration=robot.max_acceleration,
+                              max_jerk=robot.max_jerk,
                               timing_speed=motion.speed,
                               keyframes=_keyframes(gated),
                               title=motion.describe() + (f" ({', '.join(changed)})"

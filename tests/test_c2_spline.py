@@ -190,3 +190,76 @@ def test_c2_spline_is_exported_and_built_by_name():
     t, p = _keyframes(1, 5, 2, "clamped")
     np.testing.assert_array_equal(build("c2", t, p, ends="natural").coeffs,
                                   tg.c2_spline(t, p, "natural").coeffs)
+
+
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+SECTION = README.split("### Continuous acceleration: kind = c2", 1)[1].split("\n### ", 1)[0]
+
+
+def test_the_readme_c2_snippet_builds_a_c2_curve_continuous_at_its_inner_keyframe(tmp_path):
+    import re
+
+    snippet = re.search(r"```toml\n(.*?)```", SECTION, re.S).group(1)
+    path = tmp_path / "snippet.toml"
+    path.write_text(snippet.replace('"../robots/wx250s.toml"',
+                                    f'"{(ROBOTS / "wx250s.toml").as_posix()}"'))
+    motion = load_motion(path)
+    assert motion.trajectory.kind == "c2"
+    arriving, leaving = knot_accelerations(motion.trajectory)
+    np.testing.assert_allclose(leaving, arriving, atol=1e-12)
+
+
+def test_the_readme_figures_on_the_wave_motion_are_the_checkers():
+    root = Path(__file__).resolve().parents[1]
+    wave = load_motion(root / "configs" / "motions" / "wave_overshoot.toml")
+    c2 = tg.c2_spline(wave.times, wave.positions, joint_names=wave.robot.joint_names)
+
+    def jumps(traj):
+        found = check_trajectory(traj, brackets=False,
+                                 max_acceleration_jump=0.0).select("acceleration_jump")
+        time = found.column("time")
+        inner = (time > traj.times[0]) & (time < traj.times[-1])
+        return found, inner
+
+    found, inner = jumps(wave.trajectory)
+    worst = int(np.argmax(np.where(inner, found.column("value"), -1.0)))
+    assert f"{found.column('value')[worst]:.3f} rad/s²" in SECTION
+    assert wave.robot.joint_names[found.column("joint")[worst]] == "wrist_rotate"
+    assert f"t = {found.column('time')[worst]:g} s" in SECTION
+    assert f"{int(inner.sum())} jumps in all" in SECTION
+    found, inner = jumps(c2)
+    assert not inner.any()
+    assert f"{found.column('value').max():.3f} rad/s² where it stops" in SECTION
+    overshoot = {kind: check_trajectory(traj).select("bracket")
+                 for kind, traj in (("c2", c2), ("catmull_rom", wave.trajectory))}
+    assert (f"brackets {overshoot['c2'].count('bracket')} times (by up to "
+            f"{overshoot['c2'].column('excess').max():.3f} rad) against Catmull-Rom's "
+            f"{overshoot['catmull_rom'].count('bracket')} "
+            f"({overshoot['catmull_rom'].column('excess').max():.3f} rad)") in \
+        " ".join(SECTION.split())
+    fixed, changes = tg.repair_overshoot(c2)
+    assert f"limiting {len(changes)} tangents" in SECTION
+
+
+def test_check_repair_of_a_c2_motion_says_where_it_gives_up_c2(tmp_path, capsys):
+    import json
+
+    from trajgen.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "configs" / "motions" / "wave_overshoot.toml").read_text()
+    path = tmp_path / "wave_c2.toml"
+    path.write_text(text.replace('kind = "catmull_rom"', 'kind = "c2"').replace(
+        '"../robots/', f'"{ROBOTS.as_posix()}/'))
+    assert main(["check", str(path)]) == 1
+    capsys.readouterr()
+    assert main(["check", str(path), "--repair"]) == 0
+    out = capsys.readouterr().out
+    assert "acceleration no longer continuous (C2 given up) at keyframes: " in out
+    assert "wrist_rotate 1, 2, 3, 4" in out
+    assert main(["check", str(path), "--repair", "--json"]) == 0
+    repaired = json.loads(capsys.readouterr().out)["repaired"]
+    fixed, changes = tg.repair_overshoot(load_motion(path).trajectory)
+    assert [r["acceleration_breaks"] for r in repaired] == \
+        [list(c.acceleration_breaks) for c in changes]
+    assert any(r["acceleration_breaks"] for r in repaired)

@@ -41,6 +41,13 @@ def _change_table(changes: list[TangentChange]) -> str:
         old = c.old_out if c.old_in == c.old_out else c.old_in
         lines.append(f"{c.joint_name or c.joint:<16}{c.keyframe:>9}{c.time:>10.4f}"
                      f"{old:>12.5g}{c.new:>12.5g}")
+    broken: dict[str, set[int]] = {}
+    for c in changes:
+        broken.setdefault(str(c.joint_name or c.joint), set()).update(c.acceleration_breaks)
+    gave_up = [f"{name} {', '.join(map(str, sorted(k)))}" for name, k in broken.items() if k]
+    if gave_up:
+        lines.append("acceleration no longer continuous (C2 given up) at keyframes: "
+                     + "; ".join(gave_up))
     return "\n".join(lines)
 
 

@@ -36,10 +36,16 @@ def _slopes(dp: np.ndarray, dt: np.ndarray) -> np.ndarray:
     the positions where huge positions or tiny steps overflow it."""
     with np.errstate(over="ignore", invalid="ignore"):
         m = dp / (dt[:, None] if dt.ndim == 1 else dt)
+    return _finite(m, dp, "the slope")
+
+
+def _finite(m: np.ndarray, shown: np.ndarray, what: str) -> np.ndarray:
+    """m (n, J) if finite, else an InputError naming the first row that overflowed, with
+    its row of ``shown`` as the value."""
     if not np.isfinite(m).all():
         k = int(np.argwhere(~np.isfinite(m))[0][0])
-        raise InputError("positions change too much for their time step: the slope "
-                         "overflows", key=f"positions[{k}]", value=_row(dp, k),
+        raise InputError(f"positions change too much for their time step: {what} "
+                         "overflows", key=f"positions[{k}]", value=_row(shown, k),
                          expected="smaller position changes or longer time steps")
     return m
 
@@ -282,27 +288,22 @@ def c2_tangents(times: ArrayLike, positions: ArrayLike, ends: str = "clamped") -
     h = np.diff(t)
     with np.errstate(over="ignore", invalid="ignore"):
         d = _slopes(np.diff(p, axis=0), h)
-        if ends == "loop":
-            return _periodic_c2(h, d)
-        # Rows i = 0..K-1: sub[i] m_{i-1} + diag[i] m_i + sup[i] m_{i+1} = rhs[i].
-        sub, diag, sup = np.zeros(K), np.ones(K), np.zeros(K)
-        rhs = np.zeros_like(p)
-        sub[1:-1], diag[1:-1], sup[1:-1] = h[1:], 2 * (h[:-1] + h[1:]), h[:-1]
-        rhs[1:-1] = 3 * (h[1:, None] * d[:-1] + h[:-1, None] * d[1:])
-        if ends == "natural":                   # 2 m_0 + m_1 = 3 d_0, and mirrored
-            diag[0], sup[0], rhs[0] = 2.0, 1.0, 3 * d[0]
-            sub[-1], diag[-1], rhs[-1] = 1.0, 2.0, 3 * d[-1]
-        m = _tridiagonal(sub, diag, sup, rhs)
-    return _finite_tangents(m)
+        m = _periodic_c2(h, d) if ends == "loop" else _open_c2(h, d, ends)
+    return _finite(m, p, "the C2 tangent")
 
 
-def _finite_tangents(m: np.ndarray) -> np.ndarray:
-    if not np.isfinite(m).all():
-        k = int(np.argwhere(~np.isfinite(m))[0][0])
-        raise InputError("positions change too much for their time steps: the C2 "
-                         "tangents overflow", key=f"positions[{k}]", value=_row(m, k),
-                         expected="smaller position changes or longer time steps")
-    return m
+def _open_c2(h, d, ends):
+    """C2 tangents (K, J) of an open sequence: steps h (K-1,), secants d (K-1, J)."""
+    K = h.size + 1
+    # Rows i = 0..K-1: sub[i] m_{i-1} + diag[i] m_i + sup[i] m_{i+1} = rhs[i].
+    sub, diag, sup = np.zeros(K), np.ones(K), np.zeros(K)
+    rhs = np.zeros((K, d.shape[1]))
+    sub[1:-1], diag[1:-1], sup[1:-1] = h[1:], 2 * (h[:-1] + h[1:]), h[:-1]
+    rhs[1:-1] = 3 * (h[1:, None] * d[:-1] + h[:-1, None] * d[1:])
+    if ends == "natural":                       # 2 m_0 + m_1 = 3 d_0, and mirrored
+        diag[0], sup[0], rhs[0] = 2.0, 1.0, 3 * d[0]
+        sub[-1], diag[-1], rhs[-1] = 1.0, 2.0, 3 * d[-1]
+    return _tridiagonal(sub, diag, sup, rhs)
 
 
 def _tridiagonal(sub, diag, sup, rhs):
@@ -345,7 +346,7 @@ def _periodic_c2(h, d):
         z = _tridiagonal(sub, bb, sup, u[:, None])[:, 0]
         v_dot = lambda a: a[0] + corner_low / gamma * a[-1]     # noqa: E731
         m = y - np.outer(z, v_dot(y)) / (1.0 + v_dot(z))
-    return _finite_tangents(np.vstack([m, m[:1]]))
+    return np.vstack([m, m[:1]])
 
 
 def c2_spline(times: ArrayLike, positions: ArrayLike, ends: str = "clamped", *,

@@ -490,7 +490,11 @@ def test_valid_random_keyframes_give_a_trajectory_through_them(kf, kind):
         traj = splines.build(kind, t.tolist(), p.tolist(), v)
         np.testing.assert_allclose(traj(t), p, atol=1e-9)
         np.testing.assert_allclose([traj(float(x)) for x in t], p, atol=1e-9)
-        assert tg.check_trajectory(traj, -11.0, 11.0).count("position") == 0
+        # Catmull-Rom may leave its keyframe brackets: with |p| <= 10 its tangents are at
+        # most 20 / (h_prev + h), and a Hermite segment moves at most h max|m| / 4 < 5
+        # past its bracket; the other kinds stay inside.
+        bound = 15.0 if kind == "catmull_rom" else 11.0
+        assert tg.check_trajectory(traj, -bound, bound).count("position") == 0
 
 
 @SETTINGS

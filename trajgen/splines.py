@@ -307,20 +307,36 @@ def _open_c2(h, d, ends):
 
 
 def _tridiagonal(sub, diag, sup, rhs):
-    """Solve the tridiagonal system (Thomas algorithm; the C2 matrix is strictly
-    diagonally dominant, so no pivoting): sub/diag/sup (n,), rhs (n, J) -> (n, J)."""
+    """Solve the tridiagonal system sub[i] x[i-1] + diag[i] x[i] + sup[i] x[i+1] = rhs[i]:
+    sub/diag/sup (n,), rhs (n, J) -> (n, J).
+
+    Parallel cyclic reduction: each of the log2(n) rounds eliminates, in every row at
+    once, the neighbours at the current stride, so numpy does the work (a row-by-row
+    Thomas sweep is n Python steps).  The C2 matrix is strictly diagonally dominant
+    (every round keeps it so), hence no pivoting."""
     n = diag.size
-    c = np.empty(n)
-    x = np.empty_like(rhs)
-    c[0] = sup[0] / diag[0]
-    x[0] = rhs[0] / diag[0]
-    for i in range(1, n):
-        w = diag[i] - sub[i] * c[i - 1]
-        c[i] = sup[i] / w
-        x[i] = (rhs[i] - sub[i] * x[i - 1]) / w
-    for i in range(n - 2, -1, -1):
-        x[i] -= c[i] * x[i + 1]
-    return x
+    a, b, c = sub.astype(float), diag.astype(float), sup.astype(float)
+    a[0], c[-1] = 0.0, 0.0
+    d = np.array(rhs, dtype=float)
+    stride = 1
+    while stride < n:
+        # Rows beyond either end are the identity row x = 0 (a = c = d = 0, b = 1).
+        b_lo = np.concatenate([np.ones(stride), b[:-stride]])
+        b_hi = np.concatenate([b[stride:], np.ones(stride)])
+        alpha = -a / b_lo
+        gamma = -c / b_hi
+        a_lo = np.concatenate([np.zeros(stride), a[:-stride]])
+        c_lo = np.concatenate([np.zeros(stride), c[:-stride]])
+        a_hi = np.concatenate([a[stride:], np.zeros(stride)])
+        c_hi = np.concatenate([c[stride:], np.zeros(stride)])
+        zeros = np.zeros((stride, d.shape[1]))
+        d_lo = np.concatenate([zeros, d[:-stride]])
+        d_hi = np.concatenate([d[stride:], zeros])
+        b = b + alpha * c_lo + gamma * a_hi
+        d = d + alpha[:, None] * d_lo + gamma[:, None] * d_hi
+        a, c = alpha * a_lo, gamma * c_hi
+        stride *= 2
+    return d / b[:, None]
 
 
 def _periodic_c2(h, d):

@@ -263,3 +263,24 @@ def test_check_repair_of_a_c2_motion_says_where_it_gives_up_c2(tmp_path, capsys)
     assert [r["acceleration_breaks"] for r in repaired] == \
         [list(c.acceleration_breaks) for c in changes]
     assert any(r["acceleration_breaks"] for r in repaired)
+
+
+@pytest.mark.xfail(strict=True, reason="retiming.retime keeps the knot velocities of any "
+                   "kind but catmull_rom/monotone/linear, so a retimed c2 curve loses C2 "
+                   "while still named c2; 'c2' among its rebuilt kinds fixes it (retiming.py "
+                   "is not this change's file; strict: passing will say so)")
+def test_a_retimed_c2_motion_stays_c2_and_writes_back_as_c2(tmp_path):
+    from trajgen.motion import retime_motion
+
+    fast = FRAMES.replace("time = 1.0\n", "time = 0.3\n").replace("time = 1.7\n",
+                                                                  "time = 0.5\n")
+    motion = load_motion(_motion(tmp_path, 'kind = "c2"\n' + fast))
+    assert tg.check_robot(motion.trajectory, motion.robot).count("acceleration")
+    result, retimed = retime_motion(motion)
+    traj = retimed.trajectory
+    assert traj.kind == "c2" and not tg.check_robot(traj, motion.robot).hard
+    arriving, leaving = knot_accelerations(traj)
+    np.testing.assert_allclose(leaving, arriving, atol=1e-9)
+    again = load_motion(write_motion(tmp_path / "retimed.toml", retimed))
+    assert again.kind == "c2"
+    np.testing.assert_allclose(again.trajectory.coeffs, traj.coeffs, rtol=0, atol=1e-12)

@@ -360,8 +360,9 @@ def _periodic_c2(h, d):
         u[0], u[-1] = gamma, corner_high
         y = _tridiagonal(sub, bb, sup, rhs)
         z = _tridiagonal(sub, bb, sup, u[:, None])[:, 0]
-        v_dot = lambda a: a[0] + corner_low / gamma * a[-1]     # noqa: E731
-        m = y - np.outer(z, v_dot(y)) / (1.0 + v_dot(z))
+        # x = y - z (v.y) / (1 + v.z) with v = (1, 0, ..., 0, corner_low / gamma)
+        ratio = corner_low / gamma
+        m = y - np.outer(z, y[0] + ratio * y[-1]) / (1.0 + z[0] + ratio * z[-1])
     return np.vstack([m, m[:1]])
 
 

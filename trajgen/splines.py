@@ -36,10 +36,16 @@ def _slopes(dp: np.ndarray, dt: np.ndarray) -> np.ndarray:
     the positions where huge positions or tiny steps overflow it."""
     with np.errstate(over="ignore", invalid="ignore"):
         m = dp / (dt[:, None] if dt.ndim == 1 else dt)
+    return _finite(m, dp, "the slope")
+
+
+def _finite(m: np.ndarray, shown: np.ndarray, what: str) -> np.ndarray:
+    """m (n, J) if finite, else an InputError naming the first row that overflowed, with
+    its row of ``shown`` as the value."""
     if not np.isfinite(m).all():
         k = int(np.argwhere(~np.isfinite(m))[0][0])
-        raise InputError("positions change too much for their time step: the slope "
-                         "overflows", key=f"positions[{k}]", value=_row(dp, k),
+        raise InputError(f"positions change too much for their time step: {what} "
+                         "overflows", key=f"positions[{k}]", value=_row(shown, k),
                          expected="smaller position changes or longer time steps")
     return m
 
@@ -250,8 +256,135 @@ def linear(times: ArrayLike, positions: ArrayLike, *,
     return PiecewiseCubic(t, c, joint_names=joint_names, kind="linear")
 
 
+#: Fewest keyframes of a C2 spline: with two there is no inner knot to be continuous at
+#: (and the clamped curve would equal Catmull-Rom's).
+C2_MIN_KEYFRAMES = 3
+
+
+def c2_tangents(times: ArrayLike, positions: ArrayLike, ends: str = "clamped") -> np.ndarray:
+    """Knot velocities (K, J) rad/s that make the cubic Hermite spline C2: acceleration
+    continuous at every inner knot, from the tridiagonal system
+
+        h_i m_{i-1} + 2 (h_{i-1} + h_i) m_i + h_{i-1} m_{i+1}
+            = 3 (h_i d_{i-1} + h_{i-1} d_i)      (h_i = t_{i+1} - t_i, d_i = secant)
+
+    solved for all joints at once.  Ends: "clamped" m_0 = m_{K-1} = 0 (at rest, scipy's
+    bc_type="clamped"); "natural" zero acceleration at both ends (scipy's
+    bc_type="natural"; not Catmull-Rom's "natural", which reflects a phantom keyframe);
+    "loop" a closed sequence (last keyframe = first), periodic in position, velocity and
+    acceleration (scipy's bc_type="periodic").  At least :data:`C2_MIN_KEYFRAMES`.
+    """
+    t, p = _prepare(times, positions)
+    ends = choice(ends, "ends", ENDS)
+    K = t.size
+    if K < C2_MIN_KEYFRAMES:
+        raise InputError(f"a C2 spline needs at least {C2_MIN_KEYFRAMES} keyframes (with "
+                         f"{K} there is no inner knot to make acceleration continuous at)",
+                         key="keyframes", value=K,
+                         expected=f"at least {C2_MIN_KEYFRAMES} keyframes, or kind = "
+                                  "'catmull_rom' for two")
+    if ends == "loop":
+        _check_closed(t, p)
+    h = np.diff(t)
+    with np.errstate(over="ignore", invalid="ignore"):
+        d = _slopes(np.diff(p, axis=0), h)
+        m = _periodic_c2(h, d) if ends == "loop" else _open_c2(h, d, ends)
+    return _finite(m, p, "the C2 tangent")
+
+
+def _open_c2(h, d, ends):
+    """C2 tangents (K, J) of an open sequence: steps h (K-1,), secants d (K-1, J)."""
+    K = h.size + 1
+    # Rows i = 0..K-1: sub[i] m_{i-1} + diag[i] m_i + sup[i] m_{i+1} = rhs[i].
+    sub, diag, sup = np.zeros(K), np.ones(K), np.zeros(K)
+    rhs = np.zeros((K, d.shape[1]))
+    sub[1:-1], diag[1:-1], sup[1:-1] = h[1:], 2 * (h[:-1] + h[1:]), h[:-1]
+    rhs[1:-1] = 3 * (h[1:, None] * d[:-1] + h[:-1, None] * d[1:])
+    if ends == "natural":                       # 2 m_0 + m_1 = 3 d_0, and mirrored
+        diag[0], sup[0], rhs[0] = 2.0, 1.0, 3 * d[0]
+        sub[-1], diag[-1], rhs[-1] = 1.0, 2.0, 3 * d[-1]
+    return _tridiagonal(sub, diag, sup, rhs)
+
+
+def _tridiagonal(sub, diag, sup, rhs):
+    """Solve the tridiagonal system sub[i] x[i-1] + diag[i] x[i] + sup[i] x[i+1] = rhs[i]:
+    sub/diag/sup (n,), rhs (n, J) -> (n, J).
+
+    Parallel cyclic reduction: each of the log2(n) rounds eliminates, in every row at
+    once, the neighbours at the current stride, so numpy does the work (a row-by-row
+    Thomas sweep is n Python steps).  The C2 matrix is strictly diagonally dominant
+    (every round keeps it so), hence no pivoting."""
+    n = diag.size
+    a, b, c = sub.astype(float), diag.astype(float), sup.astype(float)
+    a[0], c[-1] = 0.0, 0.0
+    d = np.array(rhs, dtype=float)
+    stride = 1
+    while stride < n:
+        # Rows beyond either end are the identity row x = 0 (a = c = d = 0, b = 1).
+        b_lo = np.concatenate([np.ones(stride), b[:-stride]])
+        b_hi = np.concatenate([b[stride:], np.ones(stride)])
+        alpha = -a / b_lo
+        gamma = -c / b_hi
+        a_lo = np.concatenate([np.zeros(stride), a[:-stride]])
+        c_lo = np.concatenate([np.zeros(stride), c[:-stride]])
+        a_hi = np.concatenate([a[stride:], np.zeros(stride)])
+        c_hi = np.concatenate([c[stride:], np.zeros(stride)])
+        zeros = np.zeros((stride, d.shape[1]))
+        d_lo = np.concatenate([zeros, d[:-stride]])
+        d_hi = np.concatenate([d[stride:], zeros])
+        b = b + alpha * c_lo + gamma * a_hi
+        d = d + alpha[:, None] * d_lo + gamma[:, None] * d_hi
+        a, c = alpha * a_lo, gamma * c_hi
+        stride *= 2
+    return d / b[:, None]
+
+
+def _periodic_c2(h, d):
+    """C2 tangents of a closed sequence: the cyclic tridiagonal system over the K - 1
+    distinct knots (knot K-1 is knot 0), solved by Sherman-Morrison; (K, J)."""
+    n = h.size                                   # distinct knots
+    hp = np.roll(h, 1)                           # h_{i-1}, wrapping
+    dp = np.roll(d, 1, axis=0)
+    sub, diag, sup = h.copy(), 2 * (hp + h), hp.copy()
+    rhs = 3 * (h[:, None] * dp + hp[:, None] * d)
+    if n == 2:                                   # both neighbours are the same knot
+        a = np.array([[diag[0], sub[0] + sup[0]], [sub[1] + sup[1], diag[1]]])
+        m = np.linalg.solve(a, rhs)
+    else:
+        corner_low, corner_high = sub[0], sup[-1]     # m_{n-1} in row 0, m_0 in row n-1
+        gamma = -diag[0]
+        bb = diag.copy()
+        bb[0] -= gamma
+        bb[-1] -= corner_low * corner_high / gamma
+        u = np.zeros(n)
+        u[0], u[-1] = gamma, corner_high
+        y = _tridiagonal(sub, bb, sup, rhs)
+        z = _tridiagonal(sub, bb, sup, u[:, None])[:, 0]
+        # x = y - z (v.y) / (1 + v.z) with v = (1, 0, ..., 0, corner_low / gamma)
+        ratio = corner_low / gamma
+        m = y - np.outer(z, y[0] + ratio * y[-1]) / (1.0 + z[0] + ratio * z[-1])
+    return np.vstack([m, m[:1]])
+
+
+def c2_spline(times: ArrayLike, positions: ArrayLike, ends: str = "clamped", *,
+              joint_names: Sequence[str] | None = None) -> PiecewiseCubic:
+    """The cubic spline through every keyframe with continuous position, velocity and
+    acceleration (C2), kind "c2"; times (K,) s, positions (K, J) rad, K >= 3.
+
+    Global: moving one keyframe changes the whole curve (Catmull-Rom changes two
+    segments each side), and it overshoots keyframe brackets more.  ends: "clamped" (at
+    rest, the default), "natural" (zero acceleration at both ends, as scipy's
+    ``bc_type="natural"``; Catmull-Rom's "natural" is a reflected phantom keyframe
+    instead), "loop" (closed, periodic).  See :func:`c2_tangents`.
+    """
+    t, p = _prepare(times, positions)
+    m = c2_tangents(t, p, ends)
+    return PiecewiseCubic.from_hermite(t, p, m, joint_names=joint_names,
+                                       periodic=(ends == "loop"), kind="c2")
+
+
 #: Interpolation kinds by the name a motion file uses for them.
-SPLINE_KINDS = ("catmull_rom", "hermite", "monotone", "linear")
+SPLINE_KINDS = ("catmull_rom", "hermite", "monotone", "linear", "c2")
 
 
 def build(kind: str, times: ArrayLike, positions: ArrayLike,
@@ -263,7 +396,8 @@ def build(kind: str, times: ArrayLike, positions: ArrayLike,
 
     kind: one of :data:`SPLINE_KINDS`.  velocities (K, J) rad/s: required for
     ``hermite``, unused by the others.  ends, tension and still_holds (Catmull-Rom only)
-    as the constructors take them.  ``hermite`` takes its end velocities from the
+    as the constructors take them (``c2`` takes ends, with its own "natural": zero end
+    acceleration).  ``hermite`` takes its end velocities from the
     keyframes, so ends is "clamped" (as given) or "loop" (a closed loop); ``linear`` has
     no end tangents and takes only "clamped".
     """
@@ -274,6 +408,8 @@ def build(kind: str, times: ArrayLike, positions: ArrayLike,
                            joint_names=joint_names)
     if kind == "monotone":
         return monotone(times, positions, ends, joint_names=joint_names)
+    if kind == "c2":
+        return c2_spline(times, positions, ends, joint_names=joint_names)
     if kind == "linear":
         if ends != "clamped":
             raise InputError("a linear path has no end tangents", key="ends", value=ends,

@@ -185,7 +185,7 @@ def test_sim_loads_no_trajgen_backend_or_command():
 #: trajgen's numeric core: the math, the representation, the check, repairs and timing
 CORE = ("trajgen.kernels", "trajgen.piecewise", "trajgen.splines", "trajgen.check",
         "trajgen.repair", "trajgen.timing", "trajgen.retiming", "trajgen.keyframes",
-        "trajgen.bounds", "trajgen.validate")
+        "trajgen.bounds", "trajgen.validate", "trajgen.scurve")
 
 
 def _runtime_imports(path: Path) -> set[str]:

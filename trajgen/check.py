@@ -429,19 +429,23 @@ def _limit_rows(traj, rows, kind, derivative, upper, lower, crit=None):
                       cand_v[pick, cols], bound.take(joint))
 
 
-def limit_stretch(traj: PiecewiseCubic, max_velocity, max_acceleration) -> float:
-    """The uniform stretch the velocity and acceleration limits (J,) ask for, from the
-    same peaks and slack as :func:`check_trajectory`: 1.0 when it would report neither
-    kind, else the largest of |peak velocity| / max_velocity and
-    sqrt(|peak acceleration| / max_acceleration) over what it would report.
+def limit_stretch(traj: PiecewiseCubic, max_velocity, max_acceleration,
+                  max_jerk=None) -> float:
+    """The uniform stretch the velocity and acceleration limits (J,) (and the jerk limits,
+    where given) ask for, from the same peaks and slack as :func:`check_trajectory`: 1.0
+    when it would report none of those kinds, else the largest of |peak velocity| /
+    max_velocity, sqrt(|peak acceleration| / max_acceleration) and
+    cbrt(|jerk| / max_jerk) over what it would report.
 
-    Playing a curve s times slower divides its velocities by s and its accelerations by
-    s^2, so this factor brings every reported peak to its limit.  Limits: positive,
-    scalar or (J,), as :func:`check_trajectory` takes them."""
+    Playing a curve s times slower divides its velocities by s, its accelerations by
+    s^2 and its jerks by s^3, so this factor brings every reported peak to its limit.
+    Limits: positive, scalar or (J,), as :func:`check_trajectory` takes them (max_jerk:
+    None, or inf for a joint left unbounded)."""
     traj = as_trajectory(traj)
     max_velocity = _positive_per_joint(max_velocity, traj.n_joints, "max_velocity")
     max_acceleration = _positive_per_joint(max_acceleration, traj.n_joints,
                                            "max_acceleration")
+    max_jerk = _optional_per_joint(max_jerk, traj.n_joints, "max_jerk")
     if max_velocity is None or max_acceleration is None:
         raise InputError("both limits are needed", key="max_velocity" if max_velocity is
                          None else "max_acceleration", value=None,
@@ -457,6 +461,13 @@ def limit_stretch(traj: PiecewiseCubic, max_velocity, max_acceleration) -> float
                 with np.errstate(over="ignore"):        # a tiny limit: inf, refused by
                     r = np.abs(peak.reshape(-1).take(idx)) / bound.take(idx % J)  # callers
                 ratio = max(ratio, float(r.max()) ** power)
+    if max_jerk is not None:
+        jerk = np.abs(traj.planes(3)[0])                                 # (S, J)
+        over = jerk > max_jerk + LIMIT_SLACK                             # as _jerk_rows
+        if over.any():
+            with np.errstate(over="ignore"):
+                r = (jerk / max_jerk)[over]
+            ratio = max(ratio, float(r.max()) ** (1.0 / 3.0))
     return ratio
 
 

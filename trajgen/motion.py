@@ -365,10 +365,13 @@ def _untimed(top, path, robot, kind, ends, tension, playback, cycles, pos, vel, 
     if playback != "once":
         steps = np.ones(len(pos) if playback == "loop" else len(pos) - 1)
         pos = KeyframeController(len(pos), steps, playback).unroll(pos, cycles)[1]
+    jerk = _plan_jerk(robot) if kind == "hermite" else None
+
     def timed_at(factor):
         return plan(pos, robot.max_velocity, robot.max_acceleration, kind, factor,
                     lower=robot.lower, upper=robot.upper, hold=hold,
-                    still_holds=held == "still", joint_names=robot.joint_names)
+                    still_holds=held == "still", joint_names=robot.joint_names,
+                    max_jerk=jerk)
 
     holds = hold * int(np.count_nonzero((pos[1:] == pos[:-1]).all(axis=1)))
     check_duration(holds, file=path, key="hold")
@@ -396,6 +399,20 @@ def _untimed(top, path, robot, kind, ends, tension, playback, cycles, pos, vel, 
     return Motion(path, robot, kind, ends, tension, playback, cycles, p.times, pos,
                   p.velocities if kind == "hermite" else None, p.trajectory, speed, units,
                   held)
+
+
+def _plan_jerk(robot: Robot) -> np.ndarray | None:
+    """The robot's jerk limits (J,) for the Hermite planner: None where no joint gives
+    max_jerk; a ConfigError (the robot config's) naming a joint without one where only
+    some do (a jerk-limited plan bounds every joint)."""
+    jerk = robot.max_jerk
+    if jerk is None or np.isfinite(jerk).all():
+        return jerk
+    i = int(np.flatnonzero(~np.isfinite(jerk))[0])
+    raise ConfigError(f"joint {robot.joint_names[i]!r} has no max_jerk, but other joints "
+                      "do: untimed keyframes are planned jerk-limited on every joint or "
+                      "none", file=robot.path, key=f"joints[{i}].max_jerk", value=None,
+                      expected="max_jerk (rad/s^3) on every joint, or on none")
 
 
 def _loop_durations(top: Table, t, pos):

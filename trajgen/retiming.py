@@ -1,10 +1,11 @@
-"""Retiming of a timed trajectory that breaks its velocity or acceleration limits: the
-least stretch, segment by segment, through the same knot positions.
+"""Retiming of a timed trajectory that breaks its velocity, acceleration or jerk limits:
+the least stretch, segment by segment, through the same knot positions.
 
 :func:`retime` rests on the scaling law of a cubic segment (see :mod:`trajgen.timing`):
 stretching a segment by s with its tangents fixed per unit of normalised time divides its
-velocities by s and its accelerations by s^2, so the exact factor a segment needs comes
-from its closed-form peaks.  The result is proven by the exact checker.
+velocities by s, its accelerations by s^2 and its jerk by s^3, so the exact factor a
+segment needs comes from its closed-form peaks.  The result is proven by the exact
+checker.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from trajgen.errors import InputError
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.splines import build as build_spline
 from trajgen.timing import per_joint_limit, prove_within_limits
+from trajgen.validate import real_array
 
 if TYPE_CHECKING:
     from trajgen.robot import Robot
@@ -69,14 +71,46 @@ class Retiming:
         return "\n".join(lines)
 
 
-def segment_stretch(traj: PiecewiseCubic, vmax, amax) -> np.ndarray:
+def segment_stretch(traj: PiecewiseCubic, vmax, amax, jmax=None) -> np.ndarray:
     """(S,) exact stretch each segment needs with its normalised tangents frozen:
-    max over joints of peak|v| / vmax and sqrt(peak|a| / amax), from closed-form extrema."""
+    max over joints of peak|v| / vmax, sqrt(peak|a| / amax) and, where jmax (J,) is
+    given (inf: that joint unbounded), cbrt(|jerk| / jmax), from closed-form extrema."""
     v_lo, _, v_hi, _ = traj.extrema(1)
     a_lo, _, a_hi, _ = traj.extrema(2)
     v = np.maximum(np.abs(v_lo), np.abs(v_hi)) / vmax
     a = np.sqrt(np.maximum(np.abs(a_lo), np.abs(a_hi)) / amax)
-    return np.max(np.maximum(v, a), axis=1)
+    need = np.maximum(v, a)
+    if jmax is not None:
+        np.maximum(need, np.cbrt(np.abs(traj.planes(3)[0]) / jmax), out=need)
+    return np.max(need, axis=1)
+
+
+def _jerk_bound(value, n_joints):
+    """(J,) jerk limits from a scalar or (J,): positive, inf for a joint left unbounded."""
+    a = real_array(value, "max_jerk", finite=False)
+    a = np.full(n_joints, float(a)) if a.ndim == 0 else a
+    if a.shape != (n_joints,):
+        raise InputError("must be a scalar or one value per joint", key="max_jerk",
+                         value=a.shape, expected=f"shape ({n_joints},)")
+    bad = np.isnan(a) | (a <= 0)
+    if bad.any():
+        j = int(np.flatnonzero(bad)[0])
+        raise InputError("limits must be positive", key=f"max_jerk[{j}]",
+                         value=float(a[j]), expected="a number > 0 (rad/s^3; inf: this "
+                                                     "joint is not bounded)")
+    return a
+
+
+def _rest_runs(traj: PiecewiseCubic) -> np.ndarray:
+    """(S,) run index of each segment: runs are separated by inner knots where every
+    joint is at rest (velocity and acceleration zero on both sides, to rounding)."""
+    v_in, v_out = traj.segment_ends(1)[:-1], traj.planes(1)[0, 1:]
+    a_in, a_out = traj.segment_ends(2)[:-1], traj.planes(2)[0, 1:]
+    scale = 1.0 + np.abs(traj.planes(1)[0]).max() + np.abs(traj.planes(2)[0]).max()
+    tiny = 1e-12 * scale
+    rest = ((np.abs(v_in) <= tiny) & (np.abs(v_out) <= tiny) & (np.abs(a_in) <= tiny)
+            & (np.abs(a_out) <= tiny)).all(axis=1)
+    return np.concatenate([[0], np.cumsum(rest)])
 
 
 def _knot_scale(sigma, periodic):
@@ -133,7 +167,7 @@ def _rebuilder(kind, base, positions, velocities, ends, tension, still_holds, na
 def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
            max_velocity: ArrayLike | None = None, max_acceleration: ArrayLike | None = None,
            ends: str | None = None, tension: float = 0.0, still_holds: bool = False,
-           keep_tangents: bool = False) -> Retiming:
+           keep_tangents: bool = False, max_jerk: ArrayLike | None = None) -> Retiming:
     """The slowest-necessary retiming of a timed trajectory that breaks velocity or
     acceleration limits, through the same knot positions.
 
@@ -142,8 +176,14 @@ def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
     was built; ends default to what its end velocities show), linear segments stay
     straight, anything else, or any kind with ``keep_tangents`` (a planner's own
     tangents), keeps its knot velocities.  robot: limits and joint ranges for the
-    report; max_velocity (rad/s) and max_acceleration (rad/s^2), scalar or (J,),
-    override its limits.
+    report; max_velocity (rad/s), max_acceleration (rad/s^2) and max_jerk (rad/s^3;
+    inf for a joint left unbounded), scalar or (J,), override its limits (a robot whose
+    joints give no max_jerk: jerk is not limited).
+
+    A "jerk_limited" trajectory (:func:`trajgen.timing.plan` with a jerk limit) is
+    retimed by stretching each run between full stops (every joint at zero velocity and
+    acceleration) uniformly by the largest factor any of its segments needs, so it stays
+    C2 and jerk-limited (each run is the same S-curves played slower).
 
     A trajectory already inside the limits is returned unchanged (every stretch 1.0).
     Otherwise only the segments in violation are stretched, each by the exact factor
@@ -184,18 +224,25 @@ def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
                             else max_acceleration)
     vmax = per_joint_limit(max_velocity, J, "max_velocity", "rad/s")
     amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
+    if max_jerk is None and robot is not None:
+        max_jerk = getattr(robot, "max_jerk", None)
+    jmax = None if max_jerk is None else _jerk_bound(max_jerk, J)
     # Factors against the checker's own slack: a curve it passes is left alone.
     v_ok, a_ok = vmax + LIMIT_SLACK, amax + LIMIT_SLACK
+    j_ok = None if jmax is None else jmax + LIMIT_SLACK
     build = _rebuilder(kind, traj, pos, vel, ends, tension, still_holds, names)
     old_h = np.diff(times)
     h, sigma = old_h.copy(), np.ones_like(old_h)
     source = traj
-    uniform = max(1.0, float(segment_stretch(source, v_ok, a_ok).max()))
+    need = segment_stretch(source, v_ok, a_ok, j_ok)
+    uniform = max(1.0, float(need.max()))
     if uniform == 1.0:
         # inside the limits already: the trajectory as it is, not a rebuild of it
         return Retiming(times.copy(), times.copy(), source,
                         vel.copy() if kind == "hermite" else None,
-                        _report(source, robot, vmax, amax), sigma)
+                        _report(source, robot, vmax, amax, jmax), sigma)
+    if source.kind == "jerk_limited":
+        return _retime_runs(source, need, robot, vmax, amax, jmax)
     traj = build(h, sigma)
     # 1. Jacobi on h = max(old h, h * factor): a violating segment grows to exactly
     #    tight; one a neighbour's tangent change left slack shrinks back, never below
@@ -205,7 +252,7 @@ def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
     #    is damped geometrically, as in the Catmull-Rom planner (never below old h).
     omega, last = 1.0, np.inf
     for _ in range(_RETIME_ROUNDS):
-        target = np.maximum(old_h, h * segment_stretch(traj, v_ok, a_ok))
+        target = np.maximum(old_h, h * segment_stretch(traj, v_ok, a_ok, j_ok))
         change = np.max(np.abs(target - h) / h)
         if change == 0.0:
             break
@@ -222,7 +269,7 @@ def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
     # 2. Stretch whatever still breaks a limit (the last rounding), upwards only; then,
     #    if that did not settle, one uniform stretch, exact for every kind here.
     for _ in range(_RETIME_ROUNDS):
-        f = segment_stretch(traj, v_ok, a_ok)
+        f = segment_stretch(traj, v_ok, a_ok, j_ok)
         need = f > 1.0
         if not need.any():
             break
@@ -230,7 +277,7 @@ def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
         h, sigma = h * grow, sigma * grow
         traj = build(h, sigma)
     else:
-        s = max(1.0, float(segment_stretch(traj, v_ok, a_ok).max())) * (1.0 + 1e-12)
+        s = max(1.0, float(segment_stretch(traj, v_ok, a_ok, j_ok).max())) * (1.0 + 1e-12)
         h, sigma = h * s, sigma * s
         traj = build(h, sigma)
     if uniform * old_h.sum() < h.sum():
@@ -238,17 +285,40 @@ def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
         # planned Hermite one) couples its segments through every knot.
         h, sigma = old_h * uniform, np.full_like(old_h, uniform)
         traj = build(h, sigma)
-    proven = prove_within_limits(traj, vmax, amax)
+    proven = prove_within_limits(traj, vmax, amax, jmax)
     if proven is not traj:
         sigma = sigma * (proven.duration / traj.duration)
     traj = proven
     new_vel = traj.velocities_in if kind == "hermite" else None
     return Retiming(np.asarray(times, float).copy(), traj.times.copy(), traj, new_vel,
-                    _report(traj, robot, vmax, amax), sigma)
+                    _report(traj, robot, vmax, amax, jmax), sigma)
 
 
-def _report(traj: PiecewiseCubic, robot: Robot | None, vmax, amax) -> CheckReport:
+def _retime_runs(traj: PiecewiseCubic, need: np.ndarray, robot, vmax, amax,
+                 jmax) -> Retiming:
+    """Each run between full stops played uniformly slower by the largest stretch its
+    segments need (need (S,)): coefficient k scaled by s^-k, exact, so every S-curve
+    stays one and the stops stay at zero velocity and acceleration."""
+    run = _rest_runs(traj)
+    factor = np.ones(run[-1] + 1)
+    np.maximum.at(factor, run, need * (1.0 + 1e-12))
+    factor = np.where(factor > 1.0 + 1e-12, factor, 1.0)
+    sigma = factor[run]
+    t0, old_h = float(traj.times[0]), np.diff(traj.times)
+    new_times = t0 + np.concatenate([[0.0], np.cumsum(old_h * sigma)])
+    coeffs = traj.coeffs / sigma[:, None, None] ** np.arange(4.0)[None, :, None]
+    out = PiecewiseCubic(new_times, coeffs, joint_names=traj.joint_names, kind=traj.kind)
+    proven = prove_within_limits(out, vmax, amax, jmax)
+    if proven is not out:                       # rounding: one uniform closing stretch
+        sigma = sigma * (proven.duration / out.duration)
+        out = proven
+    return Retiming(traj.times.copy(), out.times.copy(), out, out.velocities_in.copy(),
+                    _report(out, robot, vmax, amax, jmax), sigma)
+
+
+def _report(traj: PiecewiseCubic, robot: Robot | None, vmax, amax,
+            jmax=None) -> CheckReport:
     """The retimed curve's exact check: the limits it was timed to, the robot's range."""
     if robot is None:
-        return check_trajectory(traj, None, None, vmax, amax)
-    return check_trajectory(traj, robot.lower, robot.upper, vmax, amax)
+        return check_trajectory(traj, None, None, vmax, amax, max_jerk=jmax)
+    return check_trajectory(traj, robot.lower, robot.upper, vmax, amax, max_jerk=jmax)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+import trajgen.scurve as scurve
 from trajgen.bounds import MAX_DURATION_S
 from trajgen.check import limit_stretch
 from trajgen.errors import InputError
@@ -42,8 +43,6 @@ _CR_ITERATIONS = 100
 _CR_TOL = 1e-9
 #: Shortest moving segment, s (a move of a few ulps would otherwise take no time).
 _MIN_STEP = 1e-6
-#: Switch times closer than this (s) to a knot are merged into it.
-_KNOT_MERGE = 1e-11
 
 
 # ---------------------------------------------------------------------------- input
@@ -105,12 +104,17 @@ def _check_inside(p, lower, upper, names):
                              expected=f"{bound_text} ({side} limit)")
 
 
-def _check_length(p, v_lim, a_lim, holds, hold) -> None:
+def _check_length(p, v_lim, a_lim, holds, hold, j_lim=None) -> None:
     """Refuse a plan longer than MAX_DURATION_S before computing it, from the
-    rest-to-rest duration of each move (a plan's own scale): a longer one is no motion
-    to stream, and its arithmetic could leave float64."""
+    rest-to-rest duration of each move (a plan's own scale; the jerk-limited one too
+    where j_lim is given): a longer one is no motion to stream, and its arithmetic could
+    leave float64."""
     with np.errstate(all="ignore"):
-        moves = _rest_to_rest(np.diff(p, axis=0)[~holds], v_lim, a_lim)
+        d = np.diff(p, axis=0)[~holds]
+        moves = _rest_to_rest(d, v_lim, a_lim)
+        if j_lim is not None and d.size:
+            moves = np.maximum(moves, np.max(scurve.rest_to_rest_time(d, v_lim, a_lim,
+                                                                      j_lim), axis=-1))
         total = float(np.sum(moves)) + hold * int(np.count_nonzero(holds))
     if not total <= MAX_DURATION_S:
         raise InputError(f"the motion would take about {total:.3g} s", key="positions",
@@ -129,7 +133,7 @@ def _hold_segments(p) -> np.ndarray:
 class TimingPlan:
     """What :func:`plan` chose: waypoint ``times`` (K,) s, waypoint ``velocities``
     (K, J) rad/s, and the ``trajectory`` (for ``hermite`` its knots include the switch
-    times between waypoints)."""
+    times between waypoints; with a jerk limit its kind is "jerk_limited")."""
 
     times: np.ndarray
     velocities: np.ndarray
@@ -144,19 +148,22 @@ def plan_times(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: 
                kind: str = "catmull_rom", speed: float = 1.0, *,
                lower: ArrayLike | None = None, upper: ArrayLike | None = None,
                hold: float = DEFAULT_HOLD, still_holds: bool = False,
-               joint_names: Sequence[str] | None = None) -> PiecewiseCubic:
+               joint_names: Sequence[str] | None = None,
+               max_jerk: ArrayLike | None = None) -> PiecewiseCubic:
     """Time untimed waypoints as fast as the joint limits allow; see :func:`plan`."""
     return plan(positions, max_velocity, max_acceleration, kind, speed, lower=lower,
                 upper=upper, hold=hold, still_holds=still_holds,
-                joint_names=joint_names).trajectory
+                joint_names=joint_names, max_jerk=max_jerk).trajectory
 
 
 def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayLike,
          kind: str = "catmull_rom", speed: float = 1.0, *, lower: ArrayLike | None = None,
          upper: ArrayLike | None = None, hold: float = DEFAULT_HOLD,
          still_holds: bool = False,
-         joint_names: Sequence[str] | None = None) -> TimingPlan:
-    """Shortest timing of waypoints under velocity and acceleration limits.
+         joint_names: Sequence[str] | None = None,
+         max_jerk: ArrayLike | None = None) -> TimingPlan:
+    """Shortest timing of waypoints under velocity and acceleration limits (and jerk
+    limits: ``max_jerk``, with kind = "hermite").
 
     positions: (K, J) waypoints, rad (K >= 2).  max_velocity (rad/s), max_acceleration
     (rad/s^2): scalar or (J,), positive.  speed in (0, 1]: the full-speed timing
@@ -196,6 +203,16 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     segment's least time can meet), so the loop ends within 2 K J rounds.  Each joint
     moves monotonically between waypoints, so it never leaves a keyframe bracket or the
     joint limits.
+
+    max_jerk (rad/s^3, scalar or (J,), positive and finite; kind = "hermite" only): the
+    same planner with jerk-limited (S-curve) profiles of :mod:`trajgen.scurve` instead
+    of accelerate / cruise / decelerate: every waypoint is passed at zero acceleration,
+    each speed change is an acceleration pulse ramping at +-max_jerk (with a plateau at
+    max_acceleration where it is long enough), so the acceleration is continuous
+    everywhere and |jerk| <= max_jerk; waypoint speeds are chosen as above (safe speeds:
+    w0 t(w0) + w1 t(w1) <= d_k, t the pulse time), each joint still moves monotonically
+    between waypoints.  The trajectory's kind is "jerk_limited"; the speed factor
+    scales jerks by speed^3.  The exact checker proves jerk too.
     """
     p = _waypoints(positions)
     K, J = p.shape
@@ -208,13 +225,22 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
                        expected=f"seconds in (0, {MAX_DURATION_S:g}]")
     still_holds = flag(still_holds, "still_holds")
     joint_names = names(joint_names, J)
+    jmax = None
+    if max_jerk is not None:
+        jmax = per_joint_limit(max_jerk, J, "max_jerk", "rad/s^3")
+        if kind != "hermite":
+            raise InputError("a jerk limit needs the planner that chooses its own "
+                             "waypoint velocities", key="max_jerk", value=describe(max_jerk),
+                             expected="kind = 'hermite', the planner that chooses its own "
+                                      f"waypoint velocities (not {kind!r})")
     _check_inside(p, lower, upper, joint_names)
-    # Planning at speed * vmax and speed^2 * amax is exactly the full-speed timing
-    # stretched by 1 / speed.
+    # Planning at speed * vmax, speed^2 * amax (and speed^3 * jmax) is exactly the
+    # full-speed timing stretched by 1 / speed.
     with np.errstate(under="ignore"):
         v_lim, a_lim = vmax * speed, amax * speed * speed
+        j_lim = None if jmax is None else jmax * speed ** 3
     holds = _hold_segments(p)
-    _check_length(p, v_lim, a_lim, holds, hold)
+    _check_length(p, v_lim, a_lim, holds, hold, j_lim)
     # Limits of wildly different scale (1e308 rad/s against 1 rad/s^2) can take the
     # planners' squares past float64: that shows as a plan that is not a trajectory.
     try:
@@ -222,6 +248,9 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
             if kind == "catmull_rom":
                 times, vel, traj = _plan_catmull_rom(p, v_lim, a_lim, holds, float(hold),
                                                      still_holds, joint_names)
+            elif j_lim is not None:
+                times, vel, traj = _plan_jerk_limited(p, v_lim, a_lim, j_lim, holds,
+                                                      float(hold), joint_names)
             else:
                 times, vel, traj = _plan_hermite(p, v_lim, a_lim, holds, float(hold),
                                                  joint_names)
@@ -230,24 +259,25 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
                          key="max_velocity", value=describe(max_velocity),
                          expected="velocity and acceleration limits of physical size "
                                   f"against {describe(max_acceleration)}") from None
-    proven = prove_within_limits(traj, v_lim, a_lim)
+    proven = prove_within_limits(traj, v_lim, a_lim, j_lim)
     if proven is not traj:                       # a rounding stretch: follow it exactly
         f = proven.duration / traj.duration
         times, vel, traj = times * f, vel / f, proven
     return TimingPlan(times, vel, traj)
 
 
-def prove_within_limits(traj: PiecewiseCubic, vmax: np.ndarray,
-                        amax: np.ndarray) -> PiecewiseCubic:
+def prove_within_limits(traj: PiecewiseCubic, vmax: np.ndarray, amax: np.ndarray,
+                        jmax: np.ndarray | None = None) -> PiecewiseCubic:
     """traj, or traj stretched uniformly by the exact factor until the exact checker's
-    peaks (:func:`trajgen.check.limit_stretch`: what it would report as velocity or
-    acceleration violations, without building the report) break no limit (J,): the
-    rounding of a plan or a retiming, a few rounds at most."""
+    peaks (:func:`trajgen.check.limit_stretch`: what it would report as velocity,
+    acceleration or jerk violations, without building the report) break no limit (J,;
+    jmax None: jerk not limited, inf: that joint not limited): the rounding of a plan
+    or a retiming, a few rounds at most."""
     traj = as_trajectory(traj)
     vmax = per_joint_limit(vmax, traj.n_joints, "vmax", "rad/s")
     amax = per_joint_limit(amax, traj.n_joints, "amax", "rad/s^2")
     for _ in range(4):
-        ratio = limit_stretch(traj, vmax, amax)
+        ratio = limit_stretch(traj, vmax, amax, jmax)
         if ratio == 1.0:
             return traj
         if not ratio < 1e300:
@@ -488,37 +518,103 @@ def _safe_speeds(ad, free, vmax, amax):
     return w * g
 
 
-def _plan_hermite(p, vmax, amax, holds, hold, names):
-    K, J = p.shape
+def _moves(p):
+    """Distances and signs (S, J) of the steps between waypoints (K, J), and the free
+    knots (K, J): inner ones where a joint keeps its direction."""
     d = np.diff(p, axis=0)
     ad, sgn = np.abs(d), np.sign(d)
-    free = np.zeros((K, J), dtype=bool)
+    free = np.zeros(p.shape, dtype=bool)
     free[1:-1] = (sgn[:-1] == sgn[1:]) & (sgn[1:] != 0)
-    safe = _safe_speeds(ad, free, vmax, amax)
-    # Start from vmax at every free knot; a joint-segment that cannot meet the shared
-    # segment time one way falls back to its safe speeds (at most K*J rounds, each
-    # settles at least one more knot; all-safe is always feasible).
+    return ad, sgn, free
+
+
+def _settle_speeds(free, safe, vmax, timed, start=None):
+    """Waypoint speeds (K, J): vmax at every free knot first; where ``timed(w)`` ->
+    (T, profiles, bad (S, J)) finds a joint-segment that cannot meet its shared segment
+    time one way, both its knots fall back to their safe speeds, and a pair already safe
+    (rounding) to rest.  Each round settles at least one more knot, and all-rest is
+    always feasible, so this ends within 2 K J rounds.  start (J,): the first knot's
+    speeds, kept unless its segment cannot meet them (then it goes to rest; the caller
+    sees that).  -> (w, T, profiles)."""
+    K, J = free.shape
     w = np.where(free, vmax, 0.0)
+    if start is not None:
+        w[0] = start
     settled = ~free
     for _ in range(2 * K * J + 1):
-        tj, ok = _min_time(ad, w[:-1], w[1:], vmax, amax)
-        T = np.where(holds, hold, np.maximum(tj.max(axis=1), _MIN_STEP))
-        vc, ok_sync = _cruise_speed(ad, w[:-1], w[1:], T[:, None], vmax, amax)
-        bad = ~(ok & ok_sync)
+        T, profiles, bad = timed(w)
         if not bad.any():
-            break
+            return w, T, profiles
         seg, joint = np.nonzero(bad)
         reset = np.zeros((K, J), dtype=bool)
         reset[seg, joint] = reset[seg + 1, joint] = True
-        # Unsettled knots fall back to safe; a pair already safe (rounding) goes to rest.
         stuck = reset & settled
         w = np.where(reset & ~settled, safe, np.where(stuck, 0.0, w))
         settled |= reset
-    else:  # pragma: no cover - every round settles at least one more knot
-        raise RuntimeError("hermite timing did not settle; please report")
+    raise RuntimeError("timing: waypoint speeds did not settle; please report")  # pragma: no cover
+
+
+def _plan_hermite(p, vmax, amax, holds, hold, names):
+    ad, sgn, free = _moves(p)
+    safe = _safe_speeds(ad, free, vmax, amax)
+
+    def timed(w):
+        tj, ok = _min_time(ad, w[:-1], w[1:], vmax, amax)
+        T = np.where(holds, hold, np.maximum(tj.max(axis=1), _MIN_STEP))
+        vc, ok_sync = _cruise_speed(ad, w[:-1], w[1:], T[:, None], vmax, amax)
+        return T, vc, ~(ok & ok_sync)
+    w, T, vc = _settle_speeds(free, safe, vmax, timed)
     starts = np.concatenate([[0.0], np.cumsum(T)])
     traj = _bang_bang(p, sgn, ad, w, vc, T, starts, amax, names, vmax)
     return starts, _signed(w, sgn), traj
+
+
+def _plan_jerk_limited(p, vmax, amax, jmax, holds, hold, names, start=None,
+                       min_durations=None):
+    """The Hermite planner's waypoint-speed loop with the S-curve profiles of
+    :mod:`trajgen.scurve` (zero acceleration at every waypoint).  start (J,): speeds at
+    the first waypoint (else rest); min_durations (S,): segments last at least that."""
+    ad, sgn, free = _moves(p)
+    safe = scurve.safe_speeds(ad, free, vmax, amax, jmax)
+    if start is not None:
+        safe[0] = start
+    least = _MIN_STEP if min_durations is None else np.maximum(min_durations, _MIN_STEP)
+
+    def timed(w):
+        tj, ok = scurve.least_time(ad, w[:-1], w[1:], vmax, amax, jmax)
+        T = np.where(holds, hold, np.maximum(tj.max(axis=1), least))
+        c0, vc, ok_sync = scurve.synchronise(ad, w[:-1], w[1:], T[:, None], vmax, amax,
+                                             jmax)
+        return T, (c0, vc), ~(ok & ok_sync)
+    w, T, (c0, vc) = _settle_speeds(free, safe, vmax, timed, start)
+    if start is not None and not np.array_equal(w[0], start):
+        return None
+    starts = np.concatenate([[0.0], np.cumsum(T)])
+    traj = scurve.to_cubic(p, sgn, ad, w, c0, vc, T, starts, amax, jmax, names)
+    return starts, _signed(w, sgn), traj
+
+
+def plan_jerk_limited_from(positions: np.ndarray, start_velocity: np.ndarray,
+                           vmax: np.ndarray, amax: np.ndarray, jmax: np.ndarray, *,
+                           min_durations: np.ndarray | None = None,
+                           joint_names=None) -> TimingPlan | None:
+    """The jerk-limited plan through waypoints (K, J) from a start moving at
+    ``start_velocity`` (J,) rad/s with zero acceleration (live motion), to rest at the
+    last; limits (J,) already validated.  min_durations (S,): each segment lasts at least
+    that (s).  None where a joint's start velocity points away from its first step (or
+    it moves but that step is zero) or the first segment cannot keep that speed: the
+    caller brakes to rest first.  Not proven here: the caller proves its whole plan."""
+    p = np.asarray(positions, dtype=float)
+    v = np.asarray(start_velocity, dtype=float)
+    step = np.sign(p[1] - p[0])
+    if np.any((v != 0) & (np.sign(v) != step)) or np.any(np.abs(v) > vmax):
+        return None
+    with np.errstate(all="ignore"):
+        out = _plan_jerk_limited(p, vmax, amax, jmax, _hold_segments(p), DEFAULT_HOLD,
+                                 joint_names, start=np.abs(v), min_durations=min_durations)
+    if out is None:
+        return None
+    return TimingPlan(*out)
 
 
 def _signed(w, sgn):
@@ -544,36 +640,16 @@ def _bang_bang(p, sgn, ad, w, vc, T, starts, amax, names, vmax=np.inf):
     # cruise speed of the slowest joint is a double root, good to ~1e-8 only).  Where
     # the speed turns at vc, move vc so that the two ramps fill T exactly.
     up, down = (a1 > 0) & (a3 < 0), (a1 < 0) & (a3 > 0)
-    fold = (gap != 0.0) & (np.abs(gap) < _KNOT_MERGE) & (up | down)
+    fold = (gap != 0.0) & (np.abs(gap) < scurve.KNOT_MERGE) & (up | down)
     if fold.any():
         vc = np.where(fold & up, np.minimum(0.5 * (amax * TS + w0 + w1), vmax),
                       np.where(fold & down, np.maximum(0.5 * (w0 + w1 - amax * TS), 0.0), vc))
         t1 = np.abs(vc - w0) / amax
         t3 = np.abs(w1 - vc) / amax
         tc = np.maximum(TS - t1 - t3, 0.0)
-    # Candidate knots: waypoints and every joint's two switch times inside its segment,
-    # sorted, those within a knot merge of the previous candidate dropped.
-    sw = np.concatenate([t1, t1 + tc], axis=1)                       # (S, 2J)
-    inner = (sw > _KNOT_MERGE) & (sw < TS - _KNOT_MERGE)
-    cand = (starts[:-1, None] + sw)[inner]
-    cand.sort()
-    if cand.size:
-        keep = np.empty(cand.size, dtype=bool)
-        keep[0] = True
-        np.greater(cand[1:] - cand[:-1], _KNOT_MERGE, out=keep[1:])
-        cand = cand[keep]
-    # The sorted union of the waypoint times and the candidates, as np.union1d makes it.
-    knots = np.concatenate([starts, cand])
-    knots.sort()
-    new = np.empty(knots.size, dtype=bool)
-    new[0] = True
-    np.not_equal(knots[1:], knots[:-1], out=new[1:])
-    knots = knots[new]
-    t0k, mid = knots[:-1], 0.5 * (knots[:-1] + knots[1:])
-    seg = np.searchsorted(starts, mid, side="right") - 1
-    np.maximum(seg, 0, out=seg)
-    np.minimum(seg, T.size - 1, out=seg)
-    tau, tau_m = t0k - starts[seg], mid - starts[seg]                # (N,)
+    # Knots: waypoints and every joint's two switch times inside its segment.
+    knots = scurve.switch_knots(starts, np.concatenate([t1, t1 + tc], axis=1), TS)
+    seg, tau, tau_m = scurve.piece_segments(knots, starts)            # (N,)
     g = lambda a: a[seg]  # noqa: E731  gather per piece
     T1, TC, TT = g(t1), g(tc), T[seg][:, None]
     W0, W1, VC, A1, A3 = g(w0), g(w1), g(vc), g(a1), g(a3)

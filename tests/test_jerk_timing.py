@@ -1,0 +1,298 @@
+"""Jerk-limited timing (plan with max_jerk, kind "hermite"): every plan passes the exact
+checker with its velocity, acceleration and jerk limits and zero acceleration jumps, is
+C2 and monotone between waypoints; rest-to-rest moves against Ruckig; retiming, motion
+files and bad input."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+import trajgen
+from trajgen.check import check_trajectory, limit_stretch
+from trajgen.cli import main
+from trajgen.errors import InputError
+from trajgen.motion import load_motion
+from trajgen.retiming import retime
+from trajgen.scurve import pulse_time, rest_to_rest_time
+from trajgen.timing import plan, plan_times
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT = ROOT / "configs" / "robots" / "wx250s.toml"
+
+
+def ruckig_duration(p0, p1, vmax, amax, jmax):
+    """Ruckig's time-synchronised rest-to-rest duration under the same limits."""
+    J = len(p0)
+    inp = InputParameter(J)
+    inp.current_position, inp.target_position = list(p0), list(p1)
+    inp.current_velocity = inp.current_acceleration = [0.0] * J
+    inp.target_velocity = inp.target_acceleration = [0.0] * J
+    inp.max_velocity, inp.max_acceleration = list(vmax), list(amax)
+    inp.max_jerk = list(jmax)
+    out = Trajectory(J)
+    assert Ruckig(J).calculate(inp, out) in (Result.Working, Result.Finished)
+    return out.duration
+
+
+def assert_jerk_plan(p, vmax, amax, jmax, result):
+    """Exact check (limits, jerk, zero acceleration jumps, from rest), through every
+    waypoint, C2 and within each keyframe bracket by dense sampling, at rest at the
+    ends."""
+    traj = result.trajectory
+    assert traj.kind == "jerk_limited"
+    rep = check_trajectory(traj, None, None, vmax, amax, max_jerk=jmax,
+                           max_acceleration_jump=0.0, from_rest=True)
+    assert rep.ok, rep.table()
+    scale = 1.0 + np.abs(p).max()
+    np.testing.assert_allclose(traj(result.times), p, atol=1e-9 * scale)
+    for derivative in (1, 2):
+        ends = traj(np.array([traj.times[0], traj.times[-1]]), derivative)
+        np.testing.assert_allclose(ends, 0.0, atol=1e-9 * scale)
+    t = np.linspace(traj.times[0], traj.times[-1], 20001)
+    dt = t[1] - t[0]
+    acc = traj(t, 2)
+    # acceleration continuous: it can change by at most jmax dt between samples
+    assert (np.abs(np.diff(acc, axis=0)) <= jmax * dt * (1 + 1e-6) + 1e-9).all()
+    assert (np.abs(acc) <= amax + 1e-9).all()
+    assert (np.abs(traj(t, 1)) <= vmax + 1e-9).all()
+    k = np.clip(np.searchsorted(result.times, t, side="right") - 1, 0, len(p) - 2)
+    q = traj(t)
+    lo, hi = np.minimum(p[k], p[k + 1]), np.maximum(p[k], p[k + 1])
+    assert ((q >= lo - 1e-9 * scale) & (q <= hi + 1e-9 * scale)).all()
+
+
+@st.composite
+def waypoint_problems(draw):
+    K = draw(st.integers(2, 30))
+    J = draw(st.integers(1, 7))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    steps = rng.normal(size=(K - 1, J)) * rng.uniform(0.01, 3.0)
+    steps *= rng.random((K - 1, J)) > 0.2                   # joints that keep their value
+    p = np.vstack([rng.uniform(-1, 1, J), np.cumsum(steps, axis=0)])
+    if K > 3 and draw(st.booleans()):
+        i = int(rng.integers(1, K - 1))
+        p[i + 1] = p[i]                                    # a hold
+    if K > 3 and draw(st.booleans()):
+        # a long run one way (free knots at full speed) and reversals
+        p[:, 0] = np.cumsum(np.abs(rng.normal(size=K)) * np.sign(np.sin(np.arange(K))))
+    vmax = rng.uniform(0.2, 5.0, J)
+    amax = rng.uniform(0.5, 20.0, J)
+    jmax = amax * rng.uniform(2.0, 20.0, J)
+    return p, vmax, amax, jmax
+
+
+@settings(max_examples=150, suppress_health_check=[HealthCheck.too_slow])
+@given(waypoint_problems())
+def test_every_jerk_limited_plan_is_proven_c2_and_within_brackets(problem):
+    p, vmax, amax, jmax = problem
+    result = plan(p, vmax, amax, "hermite", max_jerk=jmax)
+    assert_jerk_plan(p, vmax, amax, jmax, result)
+
+
+@pytest.mark.parametrize("J", [1, 6])
+def test_rest_to_rest_equals_ruckig(J):
+    rng = np.random.default_rng(12 + J)
+    worst = 0.0
+    for _ in range(200):
+        p0, p1 = rng.uniform(-3, 3, J), rng.uniform(-3, 3, J)
+        if rng.random() < 0.2:
+            p1 = p0 + rng.uniform(-1e-3, 1e-3, J)           # short moves: no amax plateau
+        vmax, amax = rng.uniform(0.5, 4, J), rng.uniform(1, 12, J)
+        jmax = amax * rng.uniform(2, 20, J)
+        ours = plan(np.vstack([p0, p1]), vmax, amax, "hermite", max_jerk=jmax)
+        theirs = ruckig_duration(p0, p1, vmax, amax, jmax)
+        worst = max(worst, abs(ours.duration / theirs - 1.0))
+        rep = check_trajectory(ours.trajectory, None, None, vmax, amax, max_jerk=jmax,
+                               max_acceleration_jump=0.0, from_rest=True)
+        assert rep.ok, rep.table()
+    assert worst <= 1e-6
+
+
+def test_rest_to_rest_time_closed_form_matches_pulses():
+    # 0 -> vc -> 0 with no cruise covers vc t(vc); at vmax a cruise fills the rest
+    vmax, amax, jmax = 2.0, 5.0, 35.0
+    for vc in (0.01, 0.5, 0.7, 1.5):
+        d = vc * pulse_time(vc, amax, jmax)
+        assert rest_to_rest_time(np.array([d]), vmax, amax, jmax)[0] == pytest.approx(
+            2 * pulse_time(vc, amax, jmax), rel=1e-12)
+    d = 10.0
+    expect = 2 * pulse_time(vmax, amax, jmax) + (d - vmax * pulse_time(vmax, amax, jmax)) / vmax
+    assert rest_to_rest_time(np.array([d]), vmax, amax, jmax)[0] == pytest.approx(expect)
+
+
+def test_holds_and_speed():
+    p = np.array([[0.0, 0.0], [1.0, -0.5], [1.0, -0.5], [0.2, 0.4], [0.3, 0.5]])
+    vmax, amax, jmax = np.array([1.0, 2.0]), np.array([3.0, 4.0]), np.array([20.0, 50.0])
+    full = plan(p, vmax, amax, "hermite", max_jerk=jmax, hold=0.7)
+    assert_jerk_plan(p, vmax, amax, jmax, full)
+    assert full.times[2] - full.times[1] == pytest.approx(0.7)
+    slow = plan(p, vmax, amax, "hermite", 0.5, max_jerk=jmax, hold=0.7)
+    assert_jerk_plan(p, 0.5 * vmax, 0.25 * amax, 0.125 * jmax, slow)
+    moving = full.duration - 0.7
+    assert slow.duration - 0.7 == pytest.approx(moving / 0.5, rel=1e-9)
+    assert plan_times(p, vmax, amax, "hermite", max_jerk=jmax).kind == "jerk_limited"
+
+
+def test_no_jerk_limit_keeps_the_planners():
+    p = np.array([[0.0], [1.0], [3.0], [2.0]])
+    for kind in ("hermite", "catmull_rom"):
+        a = plan(p, 1.0, 2.0, kind)
+        b = plan(p, 1.0, 2.0, kind, max_jerk=None)
+        assert a.trajectory.kind == kind
+        np.testing.assert_array_equal(a.trajectory.coeffs, b.trajectory.coeffs)
+        np.testing.assert_array_equal(a.trajectory.times, b.trajectory.times)
+
+
+def test_a_stiff_jerk_limit_approaches_the_acceleration_only_plan():
+    # Bound: within 10 % of the acceleration-only plan at a jerk limit 2e4 x amax (the
+    # jerk planner's fallback speeds are more cautious: w t(w) per end, not w^2 / 2a).
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-1, 1, (10, 3))
+    hermite = plan(p, 2.0, 5.0, "hermite").duration
+    stiff = plan(p, 2.0, 5.0, "hermite", max_jerk=1e5).duration
+    soft = plan(p, 2.0, 5.0, "hermite", max_jerk=10.0).duration
+    assert hermite * 0.9 <= stiff <= hermite * 1.1 < soft
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), [1.0, 2.0, 3.0],
+                                 [1.0, -2.0]])
+def test_bad_max_jerk(bad):
+    p = np.array([[0.0, 0.0], [1.0, 1.0]])
+    with pytest.raises(InputError) as info:
+        plan(p, 1.0, 2.0, "hermite", max_jerk=bad)
+    assert info.value.key.startswith("max_jerk")
+
+
+def test_max_jerk_needs_the_hermite_planner():
+    with pytest.raises(InputError) as info:
+        plan_times(np.array([[0.0], [1.0]]), 1.0, 2.0, "catmull_rom", max_jerk=10.0)
+    assert info.value.key == "max_jerk"
+    assert "hermite" in str(info.value.expected)
+
+
+def test_limit_stretch_knows_jerk():
+    p = np.array([[0.0], [1.0]])
+    traj = plan(p, 1.0, 2.0, "hermite", max_jerk=10.0).trajectory
+    assert limit_stretch(traj, 1.0, 2.0, 10.0) == 1.0
+    assert limit_stretch(traj, 1.0, 2.0) == 1.0
+    # half the jerk limit: the cube root of 2, nothing else binds
+    assert limit_stretch(traj, 10.0, 20.0, 5.0) == pytest.approx(2 ** (1 / 3), rel=1e-12)
+    assert limit_stretch(traj, 10.0, 20.0, [np.inf]) == 1.0
+
+
+def test_retime_stretches_each_rest_to_rest_run_uniformly():
+    rng = np.random.default_rng(4)
+    p = np.cumsum(rng.normal(size=(12, 3)), axis=0)
+    p[5] = p[4]                                              # a hold splits two runs
+    vmax, amax = np.array([1.0, 2.0, 1.5]), np.array([3.0, 5.0, 4.0])
+    jmax = 8 * amax
+    traj = plan(p, vmax, amax, "hermite", max_jerk=jmax).trajectory
+    r = retime(traj, max_velocity=vmax, max_acceleration=amax, max_jerk=jmax / 4)
+    assert r.changed and r.trajectory.kind == "jerk_limited"
+    rep = check_trajectory(r.trajectory, None, None, vmax, amax, max_jerk=jmax / 4,
+                           max_acceleration_jump=0.0, from_rest=True)
+    assert rep.ok, rep.table()
+    # uniform per run: the same stretch on every moving segment of a run, cbrt(4) at most
+    factors = np.unique(np.round(r.stretch, 9))
+    assert factors.max() <= 4 ** (1 / 3) * (1 + 1e-9)
+    np.testing.assert_allclose(r.trajectory(r.new_times), traj(traj.times), atol=1e-12)
+    # inside the limits: unchanged
+    same = retime(traj, max_velocity=vmax, max_acceleration=amax, max_jerk=jmax)
+    assert not same.changed and same.trajectory is traj
+
+
+def test_retime_honours_a_jerk_limit_on_other_kinds():
+    rng = np.random.default_rng(5)
+    traj = trajgen.catmull_rom(np.arange(6.0) * 0.5, rng.normal(size=(6, 2)))
+    r = retime(traj, max_velocity=2.0, max_acceleration=5.0, max_jerk=10.0)
+    rep = check_trajectory(r.trajectory, None, None, 2.0, 5.0, max_jerk=10.0,
+                           brackets=False)
+    assert rep.ok, rep.table()
+    assert r.report.count("jerk") == 0
+    assert not check_trajectory(traj, max_jerk=10.0, brackets=False).ok
+
+
+# ------------------------------------------------------------------ motion files
+def robot_with_jerk(tmp_path, jerk_for=None, factor=8.0):
+    """A copy of the wx250s config with max_jerk = factor * max_acceleration on the
+    joints ``jerk_for`` (indices; all by default)."""
+    text = ROBOT.read_text()
+    text = text.replace('mjcf = "../../sim/models/wx250s.xml"',
+                        f'mjcf = "{(ROOT / "sim" / "models" / "wx250s.xml").as_posix()}"')
+    count = iter(range(100))
+
+    def add(m):
+        i = next(count)
+        if jerk_for is not None and i not in jerk_for:
+            return m.group(0)
+        return m.group(0) + f"max_jerk = {float(m.group(1)) * factor}\n"
+    text = re.sub(r"max_acceleration = ([0-9.]+)[^\n]*\n", add, text)
+    path = tmp_path / "wx250s_jerk.toml"
+    path.write_text(text)
+    return path
+
+
+def motion_file(tmp_path, robot, kind="hermite"):
+    path = tmp_path / f"sweep_{kind}.toml"
+    path.write_text(f'robot = "{robot.name}"\nkind = "{kind}"\nunits = "deg"\n'
+                    "speed = 0.8\nhold = 0.4\n" + "".join(
+                        f"[[keyframes]]\npositions = {row}\n" for row in
+                        ([0, 0, 0, 0, 0, 0], [45, 10, -20, 0, 30, 0],
+                         [45, 25, 0, 0, 40, 90], [45, 25, 0, 0, 40, 90],
+                         [-45, 10, -20, 0, 30, 0], [0, 0, 0, 0, 0, 0])))
+    return path
+
+
+def test_untimed_hermite_on_a_robot_with_jerk_limits_is_jerk_limited(tmp_path, capsys):
+    robot = robot_with_jerk(tmp_path)
+    motion = load_motion(motion_file(tmp_path, robot))
+    traj = motion.trajectory
+    assert traj.kind == "jerk_limited"
+    r = motion.robot
+    rep = check_trajectory(traj, r.lower, r.upper, r.max_velocity, r.max_acceleration,
+                           max_jerk=r.max_jerk, max_acceleration_jump=0.0, from_rest=True)
+    assert rep.ok, rep.table()
+    assert main(["check", str(motion_file(tmp_path, robot)), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["ok"] is True
+
+
+def test_some_joints_without_max_jerk_is_a_config_error(tmp_path, capsys):
+    robot = robot_with_jerk(tmp_path, jerk_for={0, 1, 2, 4, 5})
+    path = motion_file(tmp_path, robot)
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "joints[3].max_jerk" in err and "forearm_roll" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_catmull_rom_on_a_jerk_robot_is_checked_for_jerk(tmp_path, capsys):
+    robot = robot_with_jerk(tmp_path, factor=0.5)          # a jerk limit it breaks
+    motion = load_motion(motion_file(tmp_path, robot, "catmull_rom"))
+    assert motion.trajectory.kind == "catmull_rom"
+    assert main(["check", str(motion_file(tmp_path, robot, "catmull_rom")), "--json"]) == 1
+    kinds = {v["kind"] for v in json.loads(capsys.readouterr().out)["violations"]}
+    assert "jerk" in kinds
+    r = motion.robot
+    fixed = retime(motion.trajectory, r)
+    assert fixed.report.count("jerk") == 0
+    assert check_trajectory(fixed.trajectory, max_jerk=r.max_jerk, brackets=False).ok
+
+
+def test_jerk_limited_motion_runs_on_mujoco(tmp_path, capsys, monkeypatch):
+    robot = robot_with_jerk(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    code = main(["run", str(motion_file(tmp_path, robot)), "--backend", "mujoco",
+                 "--clock", "lockstep", "--json", "--no-plot", "--quiet",
+                 "--log", str(tmp_path / "run.csv")])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code == 0, summary
+    assert summary["stopped"] == "done" and summary["violations"] == []

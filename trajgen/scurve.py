@@ -1,0 +1,399 @@
+"""Jerk-limited (S-curve) motion of one joint between waypoints, vectorised over
+(segments, joints).
+
+Every waypoint is passed at zero acceleration.  A velocity change from v0 to v1 (both
+>= 0, one way) at zero acceleration at both ends, under amax (rad/s^2) and jmax
+(rad/s^3), is the symmetric acceleration pulse: jerk +-jmax, then (where the change is
+larger than amax^2 / jmax) a stretch at amax, then jerk -+jmax.  It takes
+
+    t(dv) = 2 sqrt(dv / jmax)        if dv <= amax^2 / jmax
+          = dv / amax + amax / jmax  otherwise
+
+and covers (v0 + v1) / 2 * t (the pulse is symmetric).  A segment of distance d >= 0 and
+duration T, entered at speed w0 and left at w1, is one of
+
+    A: ramp w0 -> vc, cruise at vc, ramp vc -> w1        (vc <= min(w0, w1) or >= max)
+    B: cruise at w0, ramp w0 -> w1, cruise at w1         (distances between those ends)
+
+For fixed T the covered distance is increasing in vc wherever the cruise time is >= 0
+(its slope is the cruise time plus t/4 or amax / 2 jmax per ramp), and B joins the two
+branches of A linearly, so the synchronising profile is unique; it is found by a
+vectorised safeguarded Newton iteration (closed form for B).  Each profile is made of at
+most eight pieces of constant jerk, which become :class:`PiecewiseCubic` segments with
+coefficients written directly: the pieces up to the cruise anchored at the waypoint
+before, the second ramp at the waypoint after, so short pieces stay exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from trajgen.piecewise import PiecewiseCubic
+
+#: Switch times closer than this (s) to a knot are merged into it.
+KNOT_MERGE = 1e-11
+#: Safeguarded Newton: rounds at most, and the relative step that counts as converged.
+_ROOT_ROUNDS = 100
+_ROOT_TOL = 4e-16
+
+
+# ---------------------------------------------------------------------------- pulses
+def pulse_time(dv, amax, jmax):
+    """Duration (s) of a velocity change by dv >= 0 (rad/s) starting and ending at zero
+    acceleration, |a| <= amax, |jerk| <= jmax; broadcasts."""
+    with np.errstate(all="ignore"):
+        return _pulse(dv, amax, jmax)[0]
+
+
+def _pulse(dv, amax, jmax):
+    """(t, t', e) of pulses by dv >= 0: the duration t(dv), its slope t'(dv) (inf at 0)
+    and e = (t - dv t') / 2 >= 0, what a ramp adds to the slope of the covered distance
+    in vc at fixed T (t / 4 for a short pulse, amax / 2 jmax for a long one).
+
+    With r = sqrt(dv / jmax) and the peak acceleration min(amax, jmax r), the two cases
+    are one formula: t = max(dv / amax, r) + min(amax / jmax, r)."""
+    dv = np.maximum(dv, 0.0)
+    r = np.sqrt(dv / jmax)
+    aj = amax / jmax
+    t = np.maximum(dv / amax, r)
+    t += np.minimum(aj, r)
+    rate = np.maximum(1.0 / amax, 1.0 / (r * jmax))
+    excess = 0.5 * np.minimum(r, aj)
+    return t, rate, excess
+
+
+def _pulse_shape(dv, amax, jmax):
+    """(tj, ta, ap) of a pulse by dv >= 0: jerk phases of tj, a plateau of ta at peak
+    acceleration ap (ap = jmax tj, ap (tj + ta) = dv)."""
+    dv = np.maximum(dv, 0.0)
+    with np.errstate(all="ignore"):
+        tj = np.minimum(np.sqrt(dv / jmax), amax / jmax)
+        ap = np.minimum(np.sqrt(dv * jmax), amax)
+        ta = np.maximum(dv / amax - amax / jmax, 0.0)
+    return tj, ta, ap
+
+
+def rest_to_rest_time(distance, vmax, amax, jmax):
+    """Least time (s) of a jerk-limited rest-to-rest move over |distance| (..., J) per
+    joint (same shape; limits broadcast): accelerate to the peak speed and back."""
+    ad = np.abs(np.asarray(distance, dtype=float))
+    zero = np.zeros_like(ad)
+    return least_time(ad, zero, zero, vmax, amax, jmax)[0]
+
+
+# ---------------------------------------------------------------------------- roots
+def _increasing_root(F, lo, hi, *args):
+    """x in [lo, hi] with F(x, *args) = 0 for F increasing in x, elementwise over the
+    broadcast shape (lo where F(lo) >= 0, hi where F(hi) <= 0); F -> (value, slope).
+
+    Newton steps from the newest point; where one leaves the bracket (a convex F
+    overshoots from the left, a concave one from the right), the Newton step from the
+    bracket's other end, which stays on its side of the root; bisection where both
+    leave it.  Converged entries drop out of the iteration."""
+    shape = np.broadcast_shapes(np.shape(lo), np.shape(hi), *(np.shape(a) for a in args))
+
+    def flat(v):
+        if not (isinstance(v, np.ndarray) and v.shape == shape):
+            v = np.broadcast_to(np.asarray(v, dtype=float), shape)
+        return v.ravel()
+    lo, hi = flat(lo), flat(hi)
+    args = [flat(v) for v in args]
+    f_lo, d_lo = F(lo, *args)
+    f_hi, d_hi = F(hi, *args)
+    out = np.where(f_lo >= 0, lo, hi)
+    act = np.flatnonzero((f_lo < 0) & (f_hi > 0))
+    if not act.size:
+        return out.reshape(shape)
+    a, b, fa, fb, da, db = (v[act] for v in (lo, hi, f_lo, f_hi, d_lo, d_hi))
+    tol = _ROOT_TOL * np.maximum(np.abs(a), np.abs(b))
+    x = a - fa * (b - a) / (fb - fa)
+    bad = ~((x > a) & (x < b))
+    x[bad] = 0.5 * (a[bad] + b[bad])
+    P = [p[act] for p in args]
+    for _ in range(_ROOT_ROUNDS):
+        f, df = F(x, *P)
+        pos = f > 0
+        neg = ~pos
+        # the newest point replaces its side of the bracket; the other end is kept
+        other = np.where(pos, a, b)
+        alt = other - np.where(pos, fa / da, fb / db)
+        b[pos], fb[pos], db[pos] = x[pos], f[pos], df[pos]
+        a[neg], fa[neg], da[neg] = x[neg], f[neg], df[neg]
+        newton = x - f / df
+        # a Newton step within the tolerance (or below one ulp of x) is convergence
+        done = (np.abs(newton - x) <= tol) | (b - a <= tol) | (f == 0)
+        nx = newton
+        out_ = ~((nx > a) & (nx < b))
+        nx[out_] = alt[out_]
+        out_ &= ~((alt > a) & (alt < b))
+        nx[out_] = 0.5 * (a[out_] + b[out_])
+        if done.any():
+            fin = done & np.isfinite(newton)
+            x[done] = np.where(fin, np.clip(x - f / df, a, b), x)[done]
+            out[act[done]] = x[done]
+            keep = ~done
+            if not keep.any():
+                break
+            act, a, b, fa, fb, da, db, tol = (v[keep] for v in
+                                              (act, a, b, fa, fb, da, db, tol))
+            x = nx[keep]
+            P = [p[keep] for p in P]
+        else:
+            x = nx
+    else:
+        out[act] = x
+    return out.reshape(shape)
+
+
+# ---------------------------------------------------------------------------- timing
+def _peak_distance(vc, w0, w1, ad, amax, jmax):
+    """Distance (minus ad) and its slope in vc of w0 -> vc -> w1 with no cruise
+    (vc >= max(w0, w1))."""
+    t0, r0, _ = _pulse(vc - w0, amax, jmax)
+    t1, r1, _ = _pulse(vc - w1, amax, jmax)
+    d = 0.5 * ((w0 + vc) * t0 + (vc + w1) * t1)
+    slope = 0.5 * (t0 + t1 + (w0 + vc) * r0 + (vc + w1) * r1)
+    return d - ad, slope
+
+
+def _limits(shape, *limits):
+    return [np.broadcast_to(np.asarray(x, dtype=float), shape) for x in limits]
+
+
+def least_time(ad, w0, w1, vmax, amax, jmax):
+    """Least time (S, J) to cover ad >= 0 from speed w0 to w1 (0 <= w <= vmax) moving one
+    way at zero acceleration at both ends; ok (S, J) False where the speed cannot change
+    from w0 to w1 within ad (a single pulse w0 -> w1 already covers more)."""
+    ad, w0, w1 = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (ad, w0, w1)))
+    vmax, amax, jmax = _limits(ad.shape, vmax, amax, jmax)
+    with np.errstate(all="ignore"):
+        lo, hi = np.minimum(w0, w1), np.maximum(w0, w1)
+        ts = _pulse(hi - lo, amax, jmax)[0]
+        ok = 0.5 * (lo + hi) * ts <= ad * (1.0 + 1e-12) + 1e-300
+        t0, _, _ = _pulse(vmax - w0, amax, jmax)
+        t1, _, _ = _pulse(vmax - w1, amax, jmax)
+        d_top = 0.5 * ((w0 + vmax) * t0 + (vmax + w1) * t1)
+        cruise = t0 + t1 + (ad - d_top) / vmax
+        reach = d_top <= ad
+        if reach.all():
+            return np.where(ok, cruise, ts), ok
+        vc = _rest_peak(ad, amax, jmax)
+        moving = ~reach & ((w0 != 0) | (w1 != 0))
+        if moving.any():
+            m = np.flatnonzero(moving.ravel())
+            g = lambda a: a.ravel()[m]  # noqa: E731
+            vc.ravel()[m] = _increasing_root(_peak_distance, g(hi), g(vmax), g(w0), g(w1),
+                                             g(ad), g(amax), g(jmax))
+        tri = _pulse(vc - w0, amax, jmax)[0] + _pulse(vc - w1, amax, jmax)[0]
+    T = np.where(reach, cruise, tri)
+    return np.where(ok, T, ts), ok
+
+
+def _rest_peak(ad, amax, jmax):
+    """Peak speed vc of 0 -> vc -> 0 with no cruise covering ad: vc t(vc) = ad, in
+    closed form (2 vc^1.5 / sqrt(jmax) for a short pulse, a quadratic for a long one)."""
+    aj = amax / jmax
+    short = ad <= 2.0 * amax * aj * aj
+    vs = np.cbrt(0.25 * ad * ad * jmax)                  # (ad sqrt(jmax) / 2)^(2/3)
+    vl = 0.5 * amax * (np.sqrt(aj * aj + 4.0 * ad / amax) - aj)
+    return np.where(short, vs, vl)
+
+
+def _profile_distance(vc, w0, w1, T, ad, amax, jmax):
+    """Distance (minus ad) and slope in vc of profile A (w0 -> vc, cruise, vc -> w1)
+    lasting T."""
+    t0, _, e0 = _pulse(np.abs(vc - w0), amax, jmax)
+    t1, _, e1 = _pulse(np.abs(vc - w1), amax, jmax)
+    tc = T - t0 - t1
+    d = 0.5 * ((w0 + vc) * t0 + (vc + w1) * t1) + vc * tc
+    return d - ad, tc + e0 + e1
+
+
+def _ramps_over(vc, w0, w1, T, amax, jmax):
+    """t(vc - w0) + t(vc - w1) - T and its slope, for vc >= max(w0, w1)."""
+    t0, r0, _ = _pulse(vc - w0, amax, jmax)
+    t1, r1, _ = _pulse(vc - w1, amax, jmax)
+    return t0 + t1 - T, r0 + r1
+
+
+def _ramps_under(vc, w0, w1, T, amax, jmax):
+    """T - t(w0 - vc) - t(w1 - vc) and its slope, for vc <= min(w0, w1)."""
+    t0, r0, _ = _pulse(w0 - vc, amax, jmax)
+    t1, r1, _ = _pulse(w1 - vc, amax, jmax)
+    return T - t0 - t1, r0 + r1
+
+
+def synchronise(ad, w0, w1, T, vmax, amax, jmax):
+    """The profile (S, J) covering ad >= 0 in exactly T (S, 1) s from w0 to w1: (c0, vc)
+    with c0 the cruise at w0 before the first ramp (B; else 0) and vc the speed the first
+    ramp reaches (w1 for B); ok (S, J) False where that needs a reversal (the slowest
+    profile covers more than ad).  T must be at least each joint's :func:`least_time`."""
+    ad, w0, w1 = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (ad, w0, w1)))
+    T = np.broadcast_to(np.asarray(T, float), ad.shape)
+    vmax, amax, jmax = _limits(ad.shape, vmax, amax, jmax)
+    with np.errstate(all="ignore"):
+        lo, hi = np.minimum(w0, w1), np.maximum(w0, w1)
+        ts = _pulse(hi - lo, amax, jmax)[0]
+        mid = 0.5 * (lo + hi) * ts
+        tb = np.maximum(T - ts, 0.0)
+        d_lo, d_hi = lo * tb + mid, hi * tb + mid
+        above, below = ad >= d_hi, ad < d_lo
+        c0 = np.zeros_like(ad)
+        vc = np.where(above, hi, np.where(below, lo, w1))
+        ok = np.ones(ad.shape, dtype=bool)
+        if above.any():
+            # the highest vc whose ramps fit in T (at most vmax), then the distance
+            # between hi and that
+            m = np.flatnonzero(above.ravel())
+            g = lambda a: a.ravel()[m]  # noqa: E731
+            W0, W1, TT, AD, VM, AM, JM = map(g, (w0, w1, T, ad, vmax, amax, jmax))
+            top = _increasing_root(_ramps_over, g(hi), VM, W0, W1, TT, AM, JM)
+            reach = _profile_distance(top, W0, W1, TT, AD, AM, JM)[0] <= 0
+            v = _increasing_root(_profile_distance, g(hi), np.where(reach, g(hi), top),
+                                 W0, W1, TT, AD, AM, JM)
+            vc.ravel()[m] = np.where(reach, top, v)
+        if below.any():
+            # the lowest vc (>= 0) whose ramps fit in T, then the distance between that
+            # and lo
+            m = np.flatnonzero(below.ravel())
+            g = lambda a: a.ravel()[m]  # noqa: E731
+            W0, W1, TT, AD, AM, JM = map(g, (w0, w1, T, ad, amax, jmax))
+            bot = _increasing_root(_ramps_under, 0.0, g(lo), W0, W1, TT, AM, JM)
+            d_bot = _profile_distance(bot, W0, W1, TT, AD, AM, JM)[0]
+            ok.ravel()[m] = d_bot <= AD * 1e-12 + 1e-300
+            fine = d_bot < 0
+            v = _increasing_root(_profile_distance, np.where(fine, bot, g(lo)), g(lo),
+                                 W0, W1, TT, AD, AM, JM)
+            vc.ravel()[m] = np.where(fine, v, bot)
+        between = ~above & ~below
+        if between.any():
+            # B: c0 at w0, the ramp, Tb - c0 at w1 cover w1 Tb + mid - (w1 - w0) c0
+            gap = w1 - w0
+            c = np.where(gap != 0, (w1 * tb + mid - ad) / np.where(gap != 0, gap, 1.0), 0.0)
+            c0 = np.where(between, np.clip(c, 0.0, tb), 0.0)
+    return c0, np.clip(vc, 0.0, vmax), ok
+
+
+# ---------------------------------------------------------------------------- waypoints
+def safe_speeds(ad, free, vmax, amax, jmax):
+    """Waypoint speeds (K, J) that every segment (S, J) can meet one way at any duration
+    T >= its least time: w0 t(w0) + w1 t(w1) <= d suffices (the slowest one-way profile,
+    down to the lowest speed the ramps allow in T, never covers more).  vmax at every
+    free knot, scaled down pairwise by a common factor per segment."""
+    w = np.where(free, vmax, 0.0)
+    w0, w1 = w[:-1], w[1:]
+
+    def need(f):
+        return _safe_excess(f, w0, w1, ad, amax, jmax)[0] + ad
+
+    with np.errstate(all="ignore"):
+        over = need(np.ones_like(ad)) > ad
+        f = np.ones_like(ad)
+        if over.any():
+            root = _increasing_root(_safe_excess, 0.0, 1.0, w0, w1, ad, amax, jmax)
+            f = np.where(over, root * (1.0 - 1e-12), 1.0)
+    g = np.ones_like(w)
+    g[:-1] = f
+    g[1:] = np.minimum(g[1:], f)
+    return w * g
+
+
+def _safe_excess(f, w0, w1, ad, amax, jmax):
+    """f w0 t(f w0) + f w1 t(f w1) - ad and its slope in the factor f."""
+    a, b = f * w0, f * w1
+    ta, _, ea = _pulse(a, amax, jmax)
+    tb, _, eb = _pulse(b, amax, jmax)
+    # d(w t(w))/dw = t + w t' = 2 (t - e)
+    return a * ta + b * tb - ad, 2.0 * (w0 * (ta - ea) + w1 * (tb - eb))
+
+
+# ---------------------------------------------------------------------------- cubic
+def switch_knots(starts: np.ndarray, switches: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Knot times: the waypoint times ``starts`` (S + 1,) and every switch time
+    (S, n) (local to its segment of duration T (S, 1)) strictly inside its segment,
+    sorted, those within :data:`KNOT_MERGE` of the previous candidate or of a segment
+    end dropped."""
+    inner = (switches > KNOT_MERGE) & (switches < T - KNOT_MERGE)
+    cand = (starts[:-1, None] + switches)[inner]
+    cand.sort()
+    if cand.size:
+        keep = np.empty(cand.size, dtype=bool)
+        keep[0] = True
+        np.greater(cand[1:] - cand[:-1], KNOT_MERGE, out=keep[1:])
+        cand = cand[keep]
+    # The sorted union of the waypoint times and the candidates, as np.union1d makes it.
+    knots = np.concatenate([starts, cand])
+    knots.sort()
+    new = np.empty(knots.size, dtype=bool)
+    new[0] = True
+    np.not_equal(knots[1:], knots[:-1], out=new[1:])
+    return knots[new]
+
+
+def piece_segments(knots: np.ndarray, starts: np.ndarray) -> tuple:
+    """(seg, tau, tau_mid): the segment (N,) of each knot interval and its start and
+    midpoint times (N,) local to that segment."""
+    t0k, mid = knots[:-1], 0.5 * (knots[:-1] + knots[1:])
+    seg = np.searchsorted(starts, mid, side="right") - 1
+    np.clip(seg, 0, starts.size - 2, out=seg)
+    return seg, t0k - starts[seg], mid - starts[seg]
+
+
+def to_cubic(p, sgn, ad, w, c0, vc, T, starts, amax, jmax, names,
+             kind="jerk_limited") -> PiecewiseCubic:
+    """The synchronised profiles as one PiecewiseCubic: waypoints p (K, J), motion sign
+    sgn and distance ad (S, J), waypoint speeds w (K, J), profiles (c0, vc) (S, J) from
+    :func:`synchronise`, segment durations T (S,) starting at ``starts`` (K,)."""
+    S, J = ad.shape
+    w0, w1 = w[:-1], w[1:]
+    TS = T[:, None]
+    jm = np.broadcast_to(jmax, ad.shape)
+    am = np.broadcast_to(amax, ad.shape)
+    s0, s1 = np.sign(vc - w0), np.sign(w1 - vc)
+    tj0, ta0, ap0 = _pulse_shape(np.abs(vc - w0), am, jm)
+    tj1, ta1, ap1 = _pulse_shape(np.abs(w1 - vc), am, jm)
+    r0 = 2.0 * tj0 + ta0
+    b1, b4 = c0, c0 + r0
+    b2, b3 = c0 + tj0, c0 + tj0 + ta0
+    b7 = TS - tj1
+    b6 = b7 - ta1
+    b5 = np.maximum(b6 - tj1, b4)
+    bounds = np.stack([b1, b2, b3, b4, b5, b6, b7], axis=-1)       # (S, J, 7)
+    # rounding must not leave the switch times out of order (or past T)
+    bounds = np.minimum(np.maximum.accumulate(bounds, axis=-1), TS[..., None])
+    # Anchors of the eight phases: time, x, v, a (unsigned, along the motion) and jerk.
+    zero = np.zeros_like(ad)
+    x1 = w0 * c0
+    v2 = w0 + s0 * 0.5 * jm * tj0 * tj0
+    x2 = x1 + w0 * tj0 + s0 * jm * tj0 ** 3 / 6.0
+    v3 = v2 + s0 * ap0 * ta0
+    x3 = x2 + v2 * ta0 + s0 * 0.5 * ap0 * ta0 * ta0
+    x4 = x1 + 0.5 * (w0 + vc) * r0
+    v6 = w1 - s1 * 0.5 * jm * tj1 * tj1
+    x6 = ad - w1 * tj1 + s1 * jm * tj1 ** 3 / 6.0
+    v5 = v6 - s1 * ap1 * ta1
+    x5 = x6 - v6 * ta1 + s1 * 0.5 * ap1 * ta1 * ta1
+    TT = np.broadcast_to(TS, ad.shape)
+    at = np.stack([zero, b1, b2, b3, b4, b6, b7, TT], axis=-1)
+    ax = np.stack([zero, x1, x2, x3, x4, x5, x6, ad], axis=-1)
+    av = np.stack([w0, w0, v2, v3, vc, v5, v6, w1], axis=-1)
+    aa = np.stack([zero, zero, s0 * ap0, s0 * ap0, zero, s1 * ap1, s1 * ap1, zero], axis=-1)
+    aj = np.stack([zero, s0 * jm, zero, -s0 * jm, zero, s1 * jm, zero, -s1 * jm], axis=-1)
+    sw = bounds.reshape(S, 7 * J)
+    knots = switch_knots(starts, sw, TS)
+    seg, tau, tau_m = piece_segments(knots, starts)
+    phase = np.sum(tau_m[:, None, None] >= bounds[seg], axis=-1)       # (N, J)
+    idx = (seg[:, None] * J + np.arange(J)[None, :]) * 8 + phase
+    pick = lambda a: a.reshape(-1).take(idx)  # noqa: E731  anchor per piece and joint
+    dt = tau[:, None] - pick(at)
+    X, V, A, Jk = pick(ax), pick(av), pick(aa), pick(aj)
+    x = X + dt * (V + dt * (0.5 * A + dt * Jk / 6.0))
+    v = V + dt * (A + 0.5 * dt * Jk)
+    a = A + dt * Jk
+    s = sgn[seg]
+    coeffs = np.empty((knots.size - 1, 4, J))
+    coeffs[:, 0] = p[:-1][seg] + s * x
+    coeffs[:, 1] = s * v
+    coeffs[:, 2] = 0.5 * s * a
+    coeffs[:, 3] = s * Jk / 6.0
+    return PiecewiseCubic(knots, coeffs, joint_names=names, kind=kind)

@@ -41,8 +41,9 @@ from trajgen.check import check_trajectory
 from trajgen.errors import InputError, TrajgenError
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import Robot
+import trajgen.scurve as scurve
 from trajgen.splines import hermite
-from trajgen.timing import per_joint_limit, rest_to_rest_duration
+from trajgen.timing import per_joint_limit, plan_jerk_limited_from, rest_to_rest_duration
 from trajgen.validate import describe, real_array, real_number
 
 #: Default look-ahead (s) between a change's arrival and its switch tick.  Measured here
@@ -61,6 +62,8 @@ DEFAULT_FOLLOW_DELAY_S = 0.1
 DEFAULT_FOLLOW_GAP_S = 0.15
 #: Times (s) closer than this in one plan are one knot.
 _KNOT_MERGE_S = 1e-9
+#: The same for jerk-limited plans, whose acceleration must stay continuous.
+_JERK_KNOT_MERGE_S = 1e-12
 #: How often a change that missed its switch tick is replanned before it is refused.
 _MAX_REPLANS = 8
 #: Follow: tries of a later arrival (each h times _FOLLOW_GROWTH) before braking to the
@@ -184,6 +187,17 @@ def _cruise(d: float, v0: float, vmax: float, a: float, T: float) -> float:
     return max(-vmax, 0.5 * a * (-tp + math.sqrt(disc)))
 
 
+def _merged_knots(switches, T, merge) -> np.ndarray:
+    """Knots 0, the sorted switch times inside (0, T) more than ``merge`` s from the
+    knot before them and from T, and T."""
+    knots = [0.0]
+    for t in np.sort(switches).tolist():
+        if t - knots[-1] > merge and T - t > merge:
+            knots.append(t)
+    knots.append(T)
+    return np.array(knots)
+
+
 def _pieces_to_cubic(p0, v0, profiles, T, joint_names=None, kind="plan_to_goal"):
     """Merge per-joint constant-acceleration profiles [(h, a), ...] (at most 3 pieces
     each) into one PiecewiseCubic over [0, T] with shared knots (the union of every
@@ -204,13 +218,7 @@ def _pieces_to_cubic(p0, v0, profiles, T, joint_names=None, kind="plan_to_goal")
     dp = v_start * h + 0.5 * acc * h * h
     p_start = p0[:, None] + np.concatenate([np.zeros((J, 1)),
                                             np.cumsum(dp, axis=1)[:, :-1]], axis=1)
-    inner = np.sort(ends[(ends > 0.0) & (ends < T)])
-    knots = [0.0]
-    for t in inner.tolist():
-        if t - knots[-1] > _KNOT_MERGE_S and T - t > _KNOT_MERGE_S:
-            knots.append(t)
-    knots.append(T)
-    t = np.array(knots)
+    t = _merged_knots(ends[(ends > 0.0) & (ends < T)], T, _KNOT_MERGE_S)
     mids = 0.5 * (t[:-1] + t[1:])
 
     def piece(times):                                           # (K, J) piece index
@@ -349,6 +357,196 @@ def plan_brake(state, max_acceleration: ArrayLike, *, joint_names=None) -> Piece
     return _pieces_to_cubic(p0, v0, profiles, T, joint_names, kind="stop")
 
 
+# ---------------------------------------------------------------------------- jerk-limited
+def _jerk_limits(robot) -> np.ndarray | None:
+    """(J,) jerk limits where every joint gives max_jerk, else None (acceleration-only)."""
+    jerk = getattr(robot, "max_jerk", None)
+    if jerk is None or not np.isfinite(jerk).all():
+        return None
+    return np.asarray(jerk, dtype=float)
+
+
+def _ramp_pieces(a0: float, jmax: float) -> list:
+    """[(duration, jerk)]: the acceleration a0 ramped to zero at jmax."""
+    return [(abs(a0) / jmax, -math.copysign(jmax, a0))] if a0 != 0.0 else []
+
+
+def _brake_pieces(v0: float, a0: float, amax: float, jmax: float) -> list:
+    """[(duration, jerk)] of one joint from (v0, a0) to rest at zero acceleration: the
+    velocity brought to zero as fast as |a| <= amax, |jerk| <= jmax allow where the
+    acceleration can be brought back to zero in time (jerk to the peak deceleration
+    ap = sqrt(a0^2 / 2 + jmax v0), clipped at amax with a plateau, then back to zero);
+    where it cannot (decelerating so hard that the velocity crosses zero before the
+    acceleration is back at zero), the acceleration is ramped to zero first and the small
+    reverse velocity braked by a pulse."""
+    s = math.copysign(1.0, v0) if v0 != 0.0 else (-math.copysign(1.0, a0) if a0 else 0.0)
+    if s == 0.0:
+        return []
+    V, A = s * v0, s * a0                            # moving forward (or at rest), A any
+    if A >= 0.0 or V >= A * A / (2.0 * jmax):
+        ap = math.sqrt(0.5 * A * A + jmax * V)
+        if ap <= amax:
+            pieces = [((A + ap) / jmax, -jmax), (ap / jmax, jmax)]
+        else:
+            plateau = (V + (A * A - 2.0 * amax * amax) / (2.0 * jmax)) / amax
+            pieces = [((A + amax) / jmax, -jmax), (max(plateau, 0.0), 0.0),
+                      (amax / jmax, jmax)]
+    else:
+        back = A * A / (2.0 * jmax) - V              # the reverse speed after the ramp
+        tj, ta, _ = scurve._pulse_shape(back, amax, jmax)
+        pieces = [(-A / jmax, jmax), (float(tj), jmax), (float(ta), 0.0), (float(tj), -jmax)]
+    return [(h, s * jk) for h, jk in pieces if h > 0.0]
+
+
+def _jerk_pieces_to_cubic(p0, v0, a0, profiles, T, joint_names=None, kind="stop"):
+    """Per-joint pieces of constant jerk [(duration, jerk), ...] from (p0, v0, a0) (J,),
+    each joint coasting at zero acceleration after its last piece (its velocity is then
+    what the pieces left: zero for a brake), as one PiecewiseCubic over [0, T] whose
+    knots are the union of every joint's switch times."""
+    J = len(profiles)
+    ends = [np.cumsum([h for h, _ in pr]) if pr else np.zeros(0) for pr in profiles]
+    # merged only when closer than rounding: a merged piece of jerk j costs an
+    # acceleration jump of j times its length at the next knot
+    t = _merged_knots(np.concatenate([e for e in ends] + [np.zeros(0)]), T,
+                      _JERK_KNOT_MERGE_S)
+    mids = 0.5 * (t[:-1] + t[1:])
+    c = np.zeros((t.size - 1, 4, J))
+    for j, pr in enumerate(profiles):
+        # state at each piece start of this joint, integrated exactly piece by piece
+        states = [(float(p0[j]), float(v0[j]), float(a0[j]))]
+        for h, jk in pr:
+            p, v, a = states[-1]
+            states.append((p + h * (v + h * (0.5 * a + h * jk / 6.0)),
+                           v + h * (a + 0.5 * h * jk), a + h * jk))
+        last = len(pr)
+        p, v, _ = states[-1]
+        states[-1] = (p, v, 0.0)                       # coasting: no acceleration
+        starts = np.concatenate([[0.0], ends[j]]) if pr else np.zeros(1)
+        jerks = np.array([jk for _, jk in pr] + [0.0])
+        at = np.clip(np.searchsorted(starts, t[:-1], side="right") - 1, 0, last)
+        mid = np.clip(np.searchsorted(starts, mids, side="right") - 1, 0, last)
+        for k in range(t.size - 1):
+            i = int(at[k])
+            p, v, a = states[i]
+            jk = float(jerks[i])
+            dt = t[k] - starts[i]
+            # the exact state at the knot, then the jerk of the piece it starts
+            c[k, 0, j] = p + dt * (v + dt * (0.5 * a + dt * jk / 6.0))
+            c[k, 1, j] = v + dt * (a + 0.5 * dt * jk)
+            c[k, 2, j] = 0.5 * (a + dt * jk)
+            c[k, 3, j] = jerks[int(mid[k])] / 6.0
+    return PiecewiseCubic._checked(t, c, joint_names=joint_names, kind=kind)
+
+
+def _joined(parts, joint_names, kind):
+    """PiecewiseCubics, each starting at local time 0, played one after the other."""
+    times, coeffs, t0 = [0.0], [], 0.0
+    for tr in parts:
+        times.extend((tr.times[1:] - tr.times[0] + t0).tolist())
+        coeffs.append(tr.coeffs)
+        t0 += tr.duration
+    return PiecewiseCubic(np.array(times), np.concatenate(coeffs),
+                          joint_names=joint_names, kind=kind)
+
+
+def plan_jerk_brake(state, max_acceleration: ArrayLike, max_jerk: ArrayLike, *,
+                    joint_names=None) -> PiecewiseCubic:
+    """Each joint brakes from the state (position, velocity, acceleration) to rest at
+    zero acceleration as fast as its max_acceleration and max_jerk allow
+    (:func:`_brake_pieces`); the ones that stop first wait there.  The jerk-limited stop."""
+    if not isinstance(state, State):
+        raise InputError("expected a State", key="state", value=describe(state),
+                         expected="a trajgen.live.State")
+    J = np.asarray(state.position).size
+    p0, v0 = _state_arrays(state, J)
+    a0 = real_array(state.acceleration, "state.acceleration").reshape(-1)
+    amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
+    jmax = per_joint_limit(max_jerk, J, "max_jerk", "rad/s^3")
+    profiles = [_brake_pieces(float(v0[j]), float(a0[j]), float(amax[j]), float(jmax[j]))
+                for j in range(J)]
+    T = max([sum(h for h, _ in pr) for pr in profiles] + [1e-6])
+    return _jerk_pieces_to_cubic(p0, v0, a0, profiles, T, joint_names, kind="stop")
+
+
+def _segment_to(p1, v1, goal, vmax, amax, jmax, min_T, joint_names):
+    """The zero-acceleration S-curve segment (:mod:`trajgen.scurve`) from p1 moving at
+    v1 (toward the goal in every moving joint) to ``goal`` at rest, lasting at least
+    min_T: a PiecewiseCubic, or None where some joint would have to reverse."""
+    if np.array_equal(p1, goal) and not np.any(v1):
+        c = np.zeros((1, 4, p1.size))
+        c[0, 0] = goal
+        return PiecewiseCubic([0.0, max(min_T, 1e-6)], c, joint_names=joint_names,
+                              kind="hold")
+    plan = plan_jerk_limited_from(np.vstack([p1, goal]), v1, vmax, amax, jmax,
+                                  min_durations=np.array([min_T]), joint_names=joint_names)
+    return None if plan is None else plan.trajectory
+
+
+def plan_to_goal_jerk(state, goal: ArrayLike, max_velocity: ArrayLike,
+                      max_acceleration: ArrayLike, max_jerk: ArrayLike,
+                      lower: ArrayLike | None = None, upper: ArrayLike | None = None, *,
+                      duration: float | None = None, joint_names=None) -> PiecewiseCubic:
+    """A jerk-limited move from a commanded state (position, velocity, acceleration) to
+    a goal at rest, C2 from the state on.
+
+    Direct where it can be: every joint ramps its acceleration to zero at max_jerk
+    (together: the others coast at zero acceleration until the slowest ramp ends), then
+    one S-curve segment of :mod:`trajgen.scurve` from that speed to the goal at rest,
+    synchronised across joints.  Where a joint's velocity then points away from its goal,
+    the goal is within its braking distance, or the direct move leaves a joint limit:
+    every joint first brakes to rest (:func:`plan_jerk_brake`), then a synchronised
+    rest-to-rest S-curve to the goal.  duration: s, the whole move lasts at least that
+    (the last segment is slowed); None: as fast as this construction allows.  Refused
+    where even the brake-first move leaves a joint limit."""
+    g, p0, d, v0, vmax, amax = _goal_arguments(state, goal, max_velocity,
+                                               max_acceleration)
+    J = g.size
+    jmax = per_joint_limit(max_jerk, J, "max_jerk", "rad/s^3")
+    a0 = (np.zeros(J) if not isinstance(state, State) else
+          real_array(state.acceleration, "state.acceleration").reshape(-1))
+    if duration is not None:
+        duration = real_number(duration, "duration", low=0.0, high=1e6,
+                               expected="seconds, finite and >= 0")
+    st = State(p0, v0, a0)
+    candidates = []
+    # direct: ramp the acceleration to zero, then one segment
+    ramps = [_ramp_pieces(float(a0[j]), float(jmax[j])) for j in range(J)]
+    tau = max([sum(h for h, _ in pr) for pr in ramps] + [0.0])
+    first = (_jerk_pieces_to_cubic(p0, v0, a0, ramps, tau, joint_names, "move_to")
+             if tau > 0.0 else None)
+    p1 = p0 if first is None else first(first.t_end)
+    v1 = v0 + a0 * np.abs(a0) / (2.0 * jmax)
+    rest = duration - tau if duration is not None else 0.0
+    seg = _segment_to(p1, v1, g, vmax, amax, jmax, rest, joint_names)
+    if seg is not None:
+        candidates.append([first, seg] if first is not None else [seg])
+    # brake first
+    brake = plan_jerk_brake(st, amax, jmax, joint_names=joint_names)
+    stop = brake(brake.t_end)
+    rest = duration - brake.duration if duration is not None else 0.0
+    seg = _segment_to(stop, np.zeros(J), g, vmax, amax, jmax, rest, joint_names)
+    candidates.append([brake, seg])
+    best, reason = None, ""
+    for parts in candidates:
+        traj = _joined(parts, joint_names, "move_to")
+        if duration is not None and traj.duration > duration * (1.0 + 1e-9) + 1e-9:
+            continue                                 # cannot make it in that time
+        bad = (_position_breach(traj, lower, upper)
+               if lower is not None or upper is not None else "")
+        if bad:
+            reason = bad
+            continue
+        if best is None or traj.duration < best.duration:
+            best = traj
+    if best is None:
+        if reason:
+            raise Refused(reason, kind="move_to")
+        least = min(_joined(parts, joint_names, "move_to").duration for parts in candidates)
+        raise InputError("too short for the limits", key="duration", value=duration,
+                         expected=f">= {least:.6g} s (the least time from this state)")
+    return best
+
+
 # ---------------------------------------------------------------------------- timeline
 @dataclass(frozen=True)
 class _Piece:
@@ -389,6 +587,9 @@ class LiveTrajectory:
         self.J = robot.n_joints
         self.lower, self.upper = robot.lower, robot.upper
         self.vmax, self.amax = robot.max_velocity, robot.max_acceleration
+        #: (J,) jerk limits where every joint gives max_jerk: every change is then
+        #: jerk-limited and C2 (see :func:`plan_to_goal_jerk`); else None.
+        self.jmax = _jerk_limits(robot)
         self.joint_names = robot.joint_names
         self.rate = real_number(rate_hz, "rate_hz", low=0.0, high=1e5, open_low=True,
                                 expected="a rate in (0, 100000] Hz")
@@ -578,6 +779,10 @@ class LiveTrajectory:
         leave a joint limit, each joint brakes at its own max_acceleration instead (always
         within the limits from a proven state).  Ends any follow."""
         def plan(state):
+            if self.jmax is not None:
+                return (plan_jerk_brake(state, self.amax, self.jmax,
+                                        joint_names=self.joint_names),
+                        "jerk-limited brake, each joint as fast as its limits allow")
             traj = plan_stop(state, self.vmax, self.amax, joint_names=self.joint_names)
             note = "straight-line brake"
             if _position_breach(traj, self.lower, self.upper):
@@ -625,7 +830,10 @@ class LiveTrajectory:
                 follow_state = dict(self._follow) if self._follow else None
             t0 = _time.perf_counter()
             try:
-                if follow is not None:
+                if follow is not None and self.jmax is not None:
+                    traj, note, fstate = self._jerk_follow_plan(state, switch, follow,
+                                                                follow_state)
+                elif follow is not None:
                     traj, note, fstate = self._follow_plan(state, switch, follow,
                                                            follow_state)
                 else:
@@ -673,19 +881,25 @@ class LiveTrajectory:
 
     def _prove(self, traj, state, kind):
         """The exact check: joint limits, velocity, acceleration, and no velocity jump
-        inside; the start must be the switch state (position and velocity)."""
+        inside; the start must be the switch state (position and velocity).  With jerk
+        limits also the jerk and no acceleration jump inside, and the start's
+        acceleration must be the state's."""
+        jerk = self.jmax is not None
         report = check_trajectory(traj, self.lower, self.upper, self.vmax, self.amax,
-                                  brackets=False)
+                                  brackets=False, max_jerk=self.jmax,
+                                  max_acceleration_jump=0.0 if jerk else None)
         t0 = traj.t0
         for v in report.hard:
-            if v.kind == "velocity_jump" and v.time == t0:
+            if v.kind in ("velocity_jump", "acceleration_jump") and v.time == t0:
                 continue                         # the start: continuity is checked below
             raise Refused(f"{v.kind} limit: joint {v.joint} reaches {v.value:.6g} at "
                           f"t = {v.time - t0:.4g} s after the switch, beyond {v.bound:.6g}",
                           kind=kind)
         p0, v0 = traj(t0), traj(t0, 1)
-        for name, new, old in (("position", p0, state.position),
-                               ("velocity", v0, state.velocity)):
+        pairs = [("position", p0, state.position), ("velocity", v0, state.velocity)]
+        if jerk:
+            pairs.append(("acceleration", traj(t0, 2), state.acceleration))
+        for name, new, old in pairs:
             gap = np.abs(new - old)
             if np.any(gap > SWITCH_TOLERANCE * (1.0 + np.abs(old))):
                 j = int(np.argmax(gap))
@@ -694,6 +908,10 @@ class LiveTrajectory:
 
     def _goal_plan(self, state, goal, duration, kind):
         try:
+            if self.jmax is not None:
+                return plan_to_goal_jerk(state, goal, self.vmax, self.amax, self.jmax,
+                                         self.lower, self.upper, duration=duration,
+                                         joint_names=self.joint_names)
             return plan_to_goal(state, goal, self.vmax, self.amax, self.lower, self.upper,
                                 duration=duration, joint_names=self.joint_names)
         except Refused as e:
@@ -708,6 +926,8 @@ class LiveTrajectory:
             return self._goal_plan(state, pos[0], None, kind)
         if len(pos) == 1:
             return self._goal_plan(state, pos[0], times[0], kind)
+        if self.jmax is not None:
+            return self._jerk_keyframe_plan(state, times, pos, kind)
         p = np.vstack([state.position[None], pos])
         free = [t is None for t in times]
         if any(free):
@@ -746,6 +966,103 @@ class LiveTrajectory:
         # Not proven by stretching, or past a joint limit: stop at every keyframe instead
         # (always within the limits from a state that can brake within them).
         return self._chain(state, pos, kind)
+
+    def _jerk_keyframe_plan(self, state, times, pos, kind):
+        """Jerk-limited through keyframes: the acceleration ramped to zero (as
+        :func:`plan_to_goal_jerk`), then the jerk-limited plan of
+        :func:`trajgen.timing.plan` through the keyframes starting at that speed; where a
+        joint's velocity points away from its first keyframe (or the plan cannot keep the
+        speed, or leaves a joint limit), brake to rest first and plan from rest.  Timed
+        keyframes: their segments are slowed to reach them at their time; one that comes
+        too soon for the limits is refused."""
+        J, names = self.J, self.joint_names
+        a0 = np.asarray(state.acceleration, dtype=float)
+        ramps = [_ramp_pieces(float(a0[j]), float(self.jmax[j])) for j in range(J)]
+        tau = max([sum(h for h, _ in pr) for pr in ramps] + [0.0])
+        first = (_jerk_pieces_to_cubic(state.position, state.velocity, a0, ramps, tau,
+                                       names, kind) if tau > 0.0 else None)
+        starts = []
+        if first is not None:
+            starts.append((first, first(first.t_end),
+                           state.velocity + a0 * np.abs(a0) / (2.0 * self.jmax)))
+        else:
+            starts.append((None, state.position, state.velocity))
+        brake = plan_jerk_brake(state, self.amax, self.jmax, joint_names=names)
+        starts.append((brake, brake(brake.t_end), np.zeros(J)))
+        reason = "no jerk-limited plan through the keyframes from this state"
+        for lead, p1, v1 in starts:
+            t_lead = 0.0 if lead is None else lead.duration
+            plan = self._timed_through(p1, v1, pos, times, t_lead, kind)
+            if plan is None:
+                continue
+            traj = _joined([lead, plan] if lead is not None else [plan], names, kind)
+            bad = _position_breach(traj, self.lower, self.upper)
+            if not bad:
+                return traj
+            reason = bad
+        raise Refused(reason, kind=kind)
+
+    def _timed_through(self, p1, v1, pos, times, t_lead, kind):
+        """The jerk-limited plan from p1 moving at v1 (zero acceleration) through the
+        keyframes, starting t_lead s after the switch, each timed keyframe reached at its
+        time (its segment slowed; refused if it is too soon); None where the start speed
+        cannot be kept."""
+        p = np.vstack([p1[None], pos])
+        keep = np.concatenate([[True], np.any(np.diff(p, axis=0) != 0.0, axis=1)])
+        if not keep[1] and p.shape[0] == 2:
+            keep[1] = True                          # the one keyframe, even at p1
+        if not np.all(keep[1:]):
+            # a keyframe repeating the one before: no hold while replanning live
+            idx = np.flatnonzero(keep)
+            p = p[idx]
+            times = [times[i - 1] for i in idx[1:]]
+        given = np.array([np.nan if t is None else t - t_lead for t in times])
+        min_d = np.zeros(len(times))
+        for _ in range(4):
+            plan = plan_jerk_limited_from(p, v1, self.vmax, self.amax, self.jmax,
+                                          min_durations=min_d, joint_names=self.joint_names)
+            if plan is None:
+                return None
+            at = plan.times[1:]
+            late = np.nan_to_num(given - at, nan=0.0)
+            if np.all(late <= 1e-9 * (1.0 + np.abs(at))):
+                break
+            i = int(np.flatnonzero(late > 1e-9 * (1.0 + np.abs(at)))[0])
+            min_d[i] = (plan.times[i + 1] - plan.times[i]) + late[i]
+        early = np.nan_to_num(at - given, nan=0.0)
+        if np.any(np.abs(early) > 1e-6):
+            i = int(np.argmax(np.abs(early)))
+            raise Refused(f"keyframe {i} at {times[i]:g} s is too soon for the jerk limit "
+                          f"(reachable at {at[i] + t_lead:.4g} s at the earliest)", kind=kind)
+        return plan.trajectory
+
+    def _jerk_follow_plan(self, state, switch, follow, fstate):
+        """A followed target with jerk limits: the jerk-limited move to the target at
+        rest (:func:`plan_to_goal_jerk`), arriving ``follow_delay_s`` after it was sent
+        where the limits allow (else as fast as they allow, the lag reported); each new
+        target replans from the moving state, so the stream stays C2."""
+        goal, stamp = follow
+        t_switch = switch / self.rate
+        if fstate is None:
+            fstate = {"offset": None, "targets": [], "lag": 0.0}
+        fstate = dict(fstate)
+        t_sent = self._sent_time(fstate, self._now() / self.rate, stamp)
+        want = t_sent + self.follow_delay_s - t_switch
+        traj = None
+        if want > 0.0:
+            try:
+                traj = self._goal_plan(state, goal, want, "follow")
+            except InputError:
+                traj = None
+        if traj is None:
+            traj = self._goal_plan(state, goal, None, "follow")
+        lag = t_switch + traj.duration - t_sent
+        fstate["lag"] = lag
+        fstate["targets"] = [(t_switch + traj.duration, goal, np.zeros(self.J))]
+        note = f"lag {lag:.3f} s"
+        if lag > self.follow_delay_s + 1.5 / self.rate:
+            note += ": the target is too fast, reached at rest as fast as the limits allow"
+        return traj, note, fstate
 
     def _chain(self, state, pos, kind):
         """Time-optimal moves from the state to each keyframe in turn, at rest at each."""

@@ -296,3 +296,19 @@ def test_jerk_limited_motion_runs_on_mujoco(tmp_path, capsys, monkeypatch):
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert code == 0, summary
     assert summary["stopped"] == "done" and summary["violations"] == []
+
+
+def test_stiff_jerk_limits_keep_the_acceleration_continuous():
+    # Short jerk phases (jerk 50-200 x amax: ramps of 5-20 ms) are pieces of their own,
+    # not merged into a neighbour, so no acceleration jump passes the checker's slack.
+    rng = np.random.default_rng(21)
+    for _ in range(60):
+        K, J = int(rng.integers(2, 30)), int(rng.integers(1, 7))
+        p = np.cumsum(rng.normal(size=(K, J)) * rng.uniform(1e-4, 3)
+                      * (rng.random((K, J)) > 0.2), axis=0)
+        vmax, amax = rng.uniform(0.2, 5, J), rng.uniform(0.5, 40, J)
+        jmax = amax * rng.choice([50.0, 200.0], J)
+        result = plan(p, vmax, amax, "hermite", max_jerk=jmax)
+        rep = check_trajectory(result.trajectory, None, None, vmax, amax, max_jerk=jmax,
+                               max_acceleration_jump=0.0, from_rest=True)
+        assert rep.ok, rep.table()

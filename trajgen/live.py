@@ -442,11 +442,13 @@ def _joined(parts, joint_names, kind):
     """PiecewiseCubics, each starting at local time 0, played one after the other."""
     times, coeffs, t0 = [0.0], [], 0.0
     for tr in parts:
-        times.extend((tr.times[1:] - tr.times[0] + t0).tolist())
-        coeffs.append(tr.coeffs)
+        for end, c in zip((tr.times[1:] - tr.times[0] + t0).tolist(), tr.coeffs):
+            if end > times[-1]:             # a piece below one ulp of t0 vanishes
+                times.append(end)
+                coeffs.append(c)
         t0 += tr.duration
-    return PiecewiseCubic(np.array(times), np.concatenate(coeffs),
-                          joint_names=joint_names, kind=kind)
+    return PiecewiseCubic(np.array(times), np.array(coeffs), joint_names=joint_names,
+                          kind=kind)
 
 
 def plan_jerk_brake(state, max_acceleration: ArrayLike, max_jerk: ArrayLike, *,

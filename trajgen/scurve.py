@@ -30,7 +30,8 @@ import numpy as np
 
 from trajgen.piecewise import PiecewiseCubic
 
-#: Switch times closer than this (s) to a knot are merged into it.
+#: Switch times closer than this (s) to a knot are merged into it (the Hermite planner's
+#: bang-bang knots; the S-curves merge only switch times that coincide in float64).
 KNOT_MERGE = 1e-11
 #: Safeguarded Newton: rounds at most, and the relative step that counts as converged.
 _ROOT_ROUNDS = 100
@@ -308,18 +309,19 @@ def _safe_excess(f, w0, w1, ad, amax, jmax):
 
 
 # ---------------------------------------------------------------------------- cubic
-def switch_knots(starts: np.ndarray, switches: np.ndarray, T: np.ndarray) -> np.ndarray:
+def switch_knots(starts: np.ndarray, switches: np.ndarray, T: np.ndarray,
+                 merge: float = KNOT_MERGE) -> np.ndarray:
     """Knot times: the waypoint times ``starts`` (S + 1,) and every switch time
     (S, n) (local to its segment of duration T (S, 1)) strictly inside its segment,
-    sorted, those within :data:`KNOT_MERGE` of the previous candidate or of a segment
-    end dropped."""
-    inner = (switches > KNOT_MERGE) & (switches < T - KNOT_MERGE)
+    sorted, those within ``merge`` s of the previous candidate or of a segment end
+    dropped."""
+    inner = (switches > merge) & (switches < T - merge)
     cand = (starts[:-1, None] + switches)[inner]
     cand.sort()
     if cand.size:
         keep = np.empty(cand.size, dtype=bool)
         keep[0] = True
-        np.greater(cand[1:] - cand[:-1], KNOT_MERGE, out=keep[1:])
+        np.greater(cand[1:] - cand[:-1], merge, out=keep[1:])
         cand = cand[keep]
     # The sorted union of the waypoint times and the candidates, as np.union1d makes it.
     knots = np.concatenate([starts, cand])
@@ -380,8 +382,13 @@ def to_cubic(p, sgn, ad, w, c0, vc, T, starts, amax, jmax, names,
     aa = np.stack([zero, zero, s0 * ap0, s0 * ap0, zero, s1 * ap1, s1 * ap1, zero], axis=-1)
     aj = np.stack([zero, s0 * jm, zero, -s0 * jm, zero, s1 * jm, zero, -s1 * jm], axis=-1)
     sw = bounds.reshape(S, 7 * J)
-    knots = switch_knots(starts, sw, TS)
+    # Only switch times a few ulps apart are merged (8 ulps of the last time, so a
+    # stretch cannot make two knots collide): a merged phase of jerk j and length e
+    # costs an acceleration jump of about j e at the next knot.
+    knots = switch_knots(starts, sw, TS, merge=8.0 * float(np.spacing(starts[-1])))
     seg, tau, tau_m = piece_segments(knots, starts)
+    # each piece from the phase at its midpoint: at its start a switch time may differ
+    # from its knot by the rounding of the absolute times
     phase = np.sum(tau_m[:, None, None] >= bounds[seg], axis=-1)       # (N, J)
     idx = (seg[:, None] * J + np.arange(J)[None, :]) * 8 + phase
     pick = lambda a: a.reshape(-1).take(idx)  # noqa: E731  anchor per piece and joint

@@ -276,7 +276,7 @@ def prove_within_limits(traj: PiecewiseCubic, vmax: np.ndarray, amax: np.ndarray
     traj = as_trajectory(traj)
     vmax = per_joint_limit(vmax, traj.n_joints, "vmax", "rad/s")
     amax = per_joint_limit(amax, traj.n_joints, "amax", "rad/s^2")
-    for _ in range(4):
+    for round_ in range(4):
         ratio = limit_stretch(traj, vmax, amax, jmax)
         if ratio == 1.0:
             return traj
@@ -284,7 +284,11 @@ def prove_within_limits(traj: PiecewiseCubic, vmax: np.ndarray, amax: np.ndarray
             raise InputError("limits too small for this trajectory: the stretch it "
                              "needs overflows", key="vmax", value=describe(vmax),
                              expected="limits the trajectory can meet within float64")
-        traj = stretch(traj, ratio * (1.0 + 1e-12))
+        # With a jerk limit the rounding of a short piece's end acceleration, jerk times
+        # the rounding of its knot times, does not shrink with the stretch: the margin
+        # grows each round (1e-12, 1e-10, ...) so it is outgrown.
+        margin = 1e-12 if jmax is None else 1e-12 * 100.0 ** round_
+        traj = stretch(traj, ratio * (1.0 + margin))
     raise RuntimeError("timing: exact check still fails after stretching; please report")
 
 

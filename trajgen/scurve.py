@@ -83,14 +83,15 @@ def rest_to_rest_time(distance, vmax, amax, jmax):
 
 
 # ---------------------------------------------------------------------------- roots
-def _increasing_root(F, lo, hi, *args):
+def _increasing_root(F, lo, hi, *args, guess=None):
     """x in [lo, hi] with F(x, *args) = 0 for F increasing in x, elementwise over the
     broadcast shape (lo where F(lo) >= 0, hi where F(hi) <= 0); F -> (value, slope).
 
     Newton steps from the newest point; where one leaves the bracket (a convex F
     overshoots from the left, a concave one from the right), the Newton step from the
     bracket's other end, which stays on its side of the root; bisection where both
-    leave it.  Converged entries drop out of the iteration."""
+    leave it.  The first point is ``guess`` (the closed form of a likely regime) where it
+    lies inside the bracket, else the secant.  Converged entries drop out."""
     shape = np.broadcast_shapes(np.shape(lo), np.shape(hi), *(np.shape(a) for a in args))
 
     def flat(v):
@@ -108,6 +109,9 @@ def _increasing_root(F, lo, hi, *args):
     a, b, fa, fb, da, db = (v[act] for v in (lo, hi, f_lo, f_hi, d_lo, d_hi))
     tol = _ROOT_TOL * np.maximum(np.abs(a), np.abs(b))
     x = a - fa * (b - a) / (fb - fa)
+    if guess is not None:
+        g = flat(guess)[act]
+        x = np.where((g > a) & (g < b), g, x)
     bad = ~((x > a) & (x < b))
     x[bad] = 0.5 * (a[bad] + b[bad])
     P = [p[act] for p in args]
@@ -183,8 +187,13 @@ def least_time(ad, w0, w1, vmax, amax, jmax):
         if moving.any():
             m = np.flatnonzero(moving.ravel())
             g = lambda a: a.ravel()[m]  # noqa: E731
-            vc.ravel()[m] = _increasing_root(_peak_distance, g(hi), g(vmax), g(w0), g(w1),
-                                             g(ad), g(amax), g(jmax))
+            W0, W1, AD, AM, JM = g(w0), g(w1), g(ad), g(amax), g(jmax)
+            # both pulses long: vc^2 / a + vc a / j + C = 0
+            aj = AM / JM
+            C = 0.5 * (W0 + W1) * aj - 0.5 * (W0 * W0 + W1 * W1) / AM - AD
+            guess = 0.5 * AM * (np.sqrt(aj * aj - 4.0 * C / AM) - aj)
+            vc.ravel()[m] = _increasing_root(_peak_distance, g(hi), g(vmax), W0, W1, AD,
+                                             AM, JM, guess=guess)
         tri = _pulse(vc - w0, amax, jmax)[0] + _pulse(vc - w1, amax, jmax)[0]
     T = np.where(reach, cruise, tri)
     return np.where(ok, T, ts), ok
@@ -248,10 +257,17 @@ def synchronise(ad, w0, w1, T, vmax, amax, jmax):
             m = np.flatnonzero(above.ravel())
             g = lambda a: a.ravel()[m]  # noqa: E731
             W0, W1, TT, AD, VM, AM, JM = map(g, (w0, w1, T, ad, vmax, amax, jmax))
-            top = _increasing_root(_ramps_over, g(hi), VM, W0, W1, TT, AM, JM)
+            aj = AM / JM
+            # both pulses long: (2 vc - w0 - w1) / a + 2 a / j = T
+            guess = 0.5 * (AM * (TT - 2.0 * aj) + W0 + W1)
+            top = _increasing_root(_ramps_over, g(hi), VM, W0, W1, TT, AM, JM, guess=guess)
             reach = _profile_distance(top, W0, W1, TT, AD, AM, JM)[0] <= 0
+            # both long: vc^2 - a B vc - a (C0 - ad) = 0, the smaller root
+            B = TT + (W0 + W1) / AM - aj
+            C = 0.5 * (W0 + W1) * aj - 0.5 * (W0 * W0 + W1 * W1) / AM - AD
+            guess = 0.5 * (AM * B - np.sqrt(AM * AM * B * B + 4.0 * AM * C))
             v = _increasing_root(_profile_distance, g(hi), np.where(reach, g(hi), top),
-                                 W0, W1, TT, AD, AM, JM)
+                                 W0, W1, TT, AD, AM, JM, guess=guess)
             vc.ravel()[m] = np.where(reach, top, v)
         if below.any():
             # the lowest vc (>= 0) whose ramps fit in T, then the distance between that
@@ -259,12 +275,19 @@ def synchronise(ad, w0, w1, T, vmax, amax, jmax):
             m = np.flatnonzero(below.ravel())
             g = lambda a: a.ravel()[m]  # noqa: E731
             W0, W1, TT, AD, AM, JM = map(g, (w0, w1, T, ad, amax, jmax))
-            bot = _increasing_root(_ramps_under, 0.0, g(lo), W0, W1, TT, AM, JM)
+            aj = AM / JM
+            # both pulses long: (w0 + w1 - 2 vc) / a + 2 a / j = T
+            guess = 0.5 * (W0 + W1 - AM * (TT - 2.0 * aj))
+            bot = _increasing_root(_ramps_under, 0.0, g(lo), W0, W1, TT, AM, JM, guess=guess)
             d_bot = _profile_distance(bot, W0, W1, TT, AD, AM, JM)[0]
             ok.ravel()[m] = d_bot <= AD * 1e-12 + 1e-300
             fine = d_bot < 0
+            # both long: vc^2 + a B vc + a (C1 - ad) = 0, the larger root
+            B = TT - (W0 + W1) / AM - aj
+            C = 0.5 * (W0 * W0 + W1 * W1) / AM + 0.5 * (W0 + W1) * aj - AD
+            guess = 0.5 * (np.sqrt(AM * AM * B * B - 4.0 * AM * C) - AM * B)
             v = _increasing_root(_profile_distance, np.where(fine, bot, g(lo)), g(lo),
-                                 W0, W1, TT, AD, AM, JM)
+                                 W0, W1, TT, AD, AM, JM, guess=guess)
             vc.ravel()[m] = np.where(fine, v, bot)
         between = ~above & ~below
         if between.any():

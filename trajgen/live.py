@@ -23,7 +23,13 @@ The pieces:
   limits, velocity, acceleration) before it takes effect; a change that cannot be proven
   raises :class:`Refused` and the stream goes on bit-for-bit as before.
 
-Units: rad, rad/s, rad/s^2; arrays are (J,) in robot joint order.
+* Jerk limits: on a robot whose joints all give ``max_jerk`` every change is planned
+  from the full state at its switch tick, acceleration included, and is jerk-limited and
+  C2 (:func:`plan_to_goal_jerk`, :func:`plan_jerk_brake`, the jerk-limited timing of
+  :mod:`trajgen.timing` for keyframes), proven with the jerk limits and no acceleration
+  jump; elsewhere the acceleration-only plans above.
+
+Units: rad, rad/s, rad/s^2 (rad/s^3 for jerk); arrays are (J,) in robot joint order.
 """
 
 from __future__ import annotations

@@ -78,8 +78,12 @@ def rest_to_rest_time(distance, vmax, amax, jmax):
     """Least time (s) of a jerk-limited rest-to-rest move over |distance| (..., J) per
     joint (same shape; limits broadcast): accelerate to the peak speed and back."""
     ad = np.abs(np.asarray(distance, dtype=float))
-    zero = np.zeros_like(ad)
-    return least_time(ad, zero, zero, vmax, amax, jmax)[0]
+    with np.errstate(all="ignore"):
+        t_top = _pulse(vmax, amax, jmax)[0]
+        d_top = vmax * t_top                       # 0 -> vmax -> 0 with no cruise
+        cruise = 2.0 * t_top + (ad - d_top) / vmax
+        peak = 2.0 * _pulse(_rest_peak(ad, amax, jmax), amax, jmax)[0]
+    return np.where(ad >= d_top, cruise, peak)
 
 
 # ---------------------------------------------------------------------------- roots

@@ -223,18 +223,12 @@ def _profile_distance(vc, w0, w1, T, ad, amax, jmax):
     return d - ad, tc + e0 + e1
 
 
-def _ramps_over(vc, w0, w1, T, amax, jmax):
-    """t(vc - w0) + t(vc - w1) - T and its slope, for vc >= max(w0, w1)."""
-    t0, r0, _ = _pulse(vc - w0, amax, jmax)
-    t1, r1, _ = _pulse(vc - w1, amax, jmax)
-    return t0 + t1 - T, r0 + r1
-
-
-def _ramps_under(vc, w0, w1, T, amax, jmax):
-    """T - t(w0 - vc) - t(w1 - vc) and its slope, for vc <= min(w0, w1)."""
-    t0, r0, _ = _pulse(w0 - vc, amax, jmax)
-    t1, r1, _ = _pulse(w1 - vc, amax, jmax)
-    return T - t0 - t1, r0 + r1
+def _ramps_fit(vc, w0, w1, T, side, amax, jmax):
+    """side (t(|vc - w0|) + t(|vc - w1|) - T) and its slope, increasing in vc for
+    side = +1 above max(w0, w1) and side = -1 below min(w0, w1)."""
+    t0, r0, _ = _pulse(np.abs(vc - w0), amax, jmax)
+    t1, r1, _ = _pulse(np.abs(vc - w1), amax, jmax)
+    return side * (t0 + t1 - T), r0 + r1
 
 
 def synchronise(ad, w0, w1, T, vmax, amax, jmax):
@@ -255,44 +249,42 @@ def synchronise(ad, w0, w1, T, vmax, amax, jmax):
         c0 = np.zeros_like(ad)
         vc = np.where(above, hi, np.where(below, lo, w1))
         ok = np.ones(ad.shape, dtype=bool)
-        if above.any():
-            # the highest vc whose ramps fit in T (at most vmax), then the distance
-            # between hi and that
-            m = np.flatnonzero(above.ravel())
+        moving = above | below
+        if moving.any():
+            # The edge of the family for T: the highest vc whose ramps fit in T (at most
+            # vmax) above hi, the lowest (at least 0) below lo; then the vc between that
+            # edge and hi (lo) covering ad.  Both sides in one solve each.
+            m = np.flatnonzero(moving.ravel())
             g = lambda a: a.ravel()[m]  # noqa: E731
-            W0, W1, TT, AD, VM, AM, JM = map(g, (w0, w1, T, ad, vmax, amax, jmax))
+            W0, W1, TT, AD, VM, AM, JM, LO, HI = map(g, (w0, w1, T, ad, vmax, amax, jmax,
+                                                         lo, hi))
+            up = g(above)
+            side = np.where(up, 1.0, -1.0)
             aj = AM / JM
-            # both pulses long: (2 vc - w0 - w1) / a + 2 a / j = T
-            guess = 0.5 * (AM * (TT - 2.0 * aj) + W0 + W1)
-            top = _increasing_root(_ramps_over, g(hi), VM, W0, W1, TT, AM, JM, guess=guess)
-            reach = _profile_distance(top, W0, W1, TT, AD, AM, JM)[0] <= 0
-            # both long: vc^2 - a B vc - a (C0 - ad) = 0, the smaller root
-            B = TT + (W0 + W1) / AM - aj
-            C = 0.5 * (W0 + W1) * aj - 0.5 * (W0 * W0 + W1 * W1) / AM - AD
-            guess = 0.5 * (AM * B - np.sqrt(AM * AM * B * B + 4.0 * AM * C))
-            v = _increasing_root(_profile_distance, g(hi), np.where(reach, g(hi), top),
+            # both pulses long: (2 vc - w0 - w1) / a + 2 a / j = T (above), mirrored below
+            guess = np.where(up, 0.5 * (AM * (TT - 2.0 * aj) + W0 + W1),
+                             0.5 * (W0 + W1 - AM * (TT - 2.0 * aj)))
+            edge = _increasing_root(_ramps_fit, np.where(up, HI, 0.0), np.where(up, VM, LO),
+                                    W0, W1, TT, side, AM, JM, guess=guess)
+            d_edge = _profile_distance(edge, W0, W1, TT, AD, AM, JM)[0]
+            reach = up & (d_edge <= 0)                 # the edge itself covers ad
+            fine = ~up & (d_edge < 0)
+            ok.ravel()[m] = up | (d_edge <= AD * 1e-12 + 1e-300)
+            # both long: above vc^2 - a B vc - a (C0 - ad) = 0, the smaller root; below
+            # vc^2 + a B vc + a (C1 - ad) = 0, the larger root
+            B_up = TT + (W0 + W1) / AM - aj
+            C_up = 0.5 * (W0 + W1) * aj - 0.5 * (W0 * W0 + W1 * W1) / AM - AD
+            B_dn = TT - (W0 + W1) / AM - aj
+            C_dn = 0.5 * (W0 * W0 + W1 * W1) / AM + 0.5 * (W0 + W1) * aj - AD
+            guess = np.where(up, 0.5 * (AM * B_up - np.sqrt(AM * AM * B_up * B_up
+                                                            + 4.0 * AM * C_up)),
+                             0.5 * (np.sqrt(AM * AM * B_dn * B_dn - 4.0 * AM * C_dn)
+                                    - AM * B_dn))
+            v = _increasing_root(_profile_distance,
+                                 np.where(up, HI, np.where(fine, edge, LO)),
+                                 np.where(up, np.where(reach, HI, edge), LO),
                                  W0, W1, TT, AD, AM, JM, guess=guess)
-            vc.ravel()[m] = np.where(reach, top, v)
-        if below.any():
-            # the lowest vc (>= 0) whose ramps fit in T, then the distance between that
-            # and lo
-            m = np.flatnonzero(below.ravel())
-            g = lambda a: a.ravel()[m]  # noqa: E731
-            W0, W1, TT, AD, AM, JM = map(g, (w0, w1, T, ad, amax, jmax))
-            aj = AM / JM
-            # both pulses long: (w0 + w1 - 2 vc) / a + 2 a / j = T
-            guess = 0.5 * (W0 + W1 - AM * (TT - 2.0 * aj))
-            bot = _increasing_root(_ramps_under, 0.0, g(lo), W0, W1, TT, AM, JM, guess=guess)
-            d_bot = _profile_distance(bot, W0, W1, TT, AD, AM, JM)[0]
-            ok.ravel()[m] = d_bot <= AD * 1e-12 + 1e-300
-            fine = d_bot < 0
-            # both long: vc^2 + a B vc + a (C1 - ad) = 0, the larger root
-            B = TT - (W0 + W1) / AM - aj
-            C = 0.5 * (W0 * W0 + W1 * W1) / AM + 0.5 * (W0 + W1) * aj - AD
-            guess = 0.5 * (np.sqrt(AM * AM * B * B - 4.0 * AM * C) - AM * B)
-            v = _increasing_root(_profile_distance, np.where(fine, bot, g(lo)), g(lo),
-                                 W0, W1, TT, AD, AM, JM, guess=guess)
-            vc.ravel()[m] = np.where(fine, v, bot)
+            vc.ravel()[m] = np.where(up, np.where(reach, edge, v), np.where(fine, v, edge))
         between = ~above & ~below
         if between.any():
             # B: c0 at w0, the ramp, Tb - c0 at w1 cover w1 Tb + mid - (w1 - w0) c0

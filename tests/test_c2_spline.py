@@ -265,10 +265,6 @@ def test_check_repair_of_a_c2_motion_says_where_it_gives_up_c2(tmp_path, capsys)
     assert any(r["acceleration_breaks"] for r in repaired)
 
 
-@pytest.mark.xfail(strict=True, reason="retiming.retime keeps the knot velocities of any "
-                   "kind but catmull_rom/monotone/linear, so a retimed c2 curve loses C2 "
-                   "while still named c2; 'c2' among its rebuilt kinds fixes it (retiming.py "
-                   "is not this change's file; strict: passing will say so)")
 def test_a_retimed_c2_motion_stays_c2_and_writes_back_as_c2(tmp_path):
     from trajgen.motion import retime_motion
 

@@ -126,7 +126,8 @@ def _knot_scale(sigma, periodic):
 def _rebuilder(kind, base, positions, velocities, ends, tension, still_holds, names):
     """(h (S,), sigma (S,)) -> trajectory of the same kind through the same positions.
 
-    Catmull-Rom, monotone and linear are built anew from the new times; "hermite" keeps
+    Catmull-Rom, monotone, linear and c2 are built anew from the new times (so a C2
+    curve stays C2); "hermite" keeps
     the base curve's segments: each segment's end velocities are divided by
     :func:`_knot_scale`; a segment whose stretch equals both its knots' divisors
     (untouched, or stretched alone) is the base segment scaled exactly, coefficient k by
@@ -212,7 +213,7 @@ def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
         v_ends = np.abs([traj.velocities_out[0], traj.velocities_in[-1]])
         at_rest = bool(np.all(v_ends <= 1e-9 * (1.0 + np.abs(traj.velocities_out).max())))
         ends = "loop" if traj.periodic else "clamped" if at_rest else "natural"
-    if keep_tangents or kind not in ("catmull_rom", "monotone", "linear"):
+    if keep_tangents or kind not in ("catmull_rom", "monotone", "linear", "c2"):
         kind = "hermite"
     J = pos.shape[1]
     if max_velocity is None or max_acceleration is None:

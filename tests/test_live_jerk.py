@@ -276,3 +276,45 @@ def test_live_command_on_a_jerk_robot_over_stdin_in_lockstep(tmp_path):
     # a C2 curve whose jerk is at most jmax has third differences at most jmax h^3
     third = np.abs(np.diff(q, 3, axis=0))
     assert (third <= robot.max_jerk * h ** 3 * (1 + 1e-6) + 1e-12).all(), third.max(axis=0)
+
+
+def _stitched_maxima(traj, J):
+    """Largest |jerk| and acceleration jump per joint of a stitched timeline, from the
+    exact checker (bounds that report everything)."""
+    rep = check_trajectory(traj, brackets=False, max_jerk=1e-12, max_acceleration_jump=0.0,
+                           from_rest=True)
+    jerk, jump = np.zeros(J), np.zeros(J)
+    for v in rep:
+        if v.kind == "jerk":
+            jerk[v.joint] = max(jerk[v.joint], abs(v.value))
+        elif v.kind == "acceleration_jump":
+            jump[v.joint] = max(jump[v.joint], v.value)
+    return jerk, jump
+
+
+@pytest.mark.parametrize("jerk_limited", [True, False])
+def test_sent_jerk_is_the_stitched_timelines_exact_maxima(robot, jerk_limited):
+    """What the live summary reports as sent equals the exact maxima of the timeline the
+    stream played (the Recorder's stitch, an independent account of the same pieces),
+    switches included: C2 with a jerk limit, jumps at switches and knots without."""
+    import dataclasses
+    if not jerk_limited:
+        robot = dataclasses.replace(robot, joints=tuple(
+            dataclasses.replace(j, max_jerk=None) for j in robot.joints))
+    rng = np.random.default_rng(11)
+    lt = LiveTrajectory(robot, RATE, middle(rng, robot))
+    rec = Recorder(lt)
+    for i in range(6):
+        rec.change("move_to", middle(rng, robot))
+        rec.run(int(rng.integers(20, 80)))
+    rec.change("stop")
+    rec.run(600)
+    jerk, jump = lt.sent_jerk()
+    names = list(robot.joint_names)
+    want_jerk, want_jump = _stitched_maxima(rec.stitched(), robot.n_joints)
+    np.testing.assert_allclose([jerk[n] for n in names], want_jerk, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose([jump[n] for n in names], want_jump, rtol=1e-9, atol=1e-7)
+    if jerk_limited:
+        assert max(jump.values()) < 1e-6 and max(jerk.values()) > 0
+    else:
+        assert max(jerk.values()) < 1e-9 and max(jump.values()) > 0.5

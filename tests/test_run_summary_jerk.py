@@ -229,4 +229,8 @@ def test_the_live_summary_has_every_key_of_run_json(tmp_path, capsys):
     summary = json.loads(proc.stdout.splitlines()[-1])
     assert summary["event"] == "summary"
     assert run_keys - {"violations"} <= set(summary), run_keys - set(summary)
-    assert "jerk" in summary and "acceleration_jump" in summary
+    # the figures of what the session sent (exact: tests/test_live_jerk.py), per joint
+    for key in ("jerk", "acceleration_jump"):
+        assert set(summary[key]) == set(summary["tracking"]), key
+        assert all(isinstance(x, float) and x >= 0 for x in summary[key].values())
+    assert max(summary["acceleration_jump"].values()) > 0     # it moved: it jumped

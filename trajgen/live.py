@@ -43,7 +43,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from trajgen.check import check_trajectory
+from trajgen.check import check_trajectory, knot_accelerations
 from trajgen.errors import InputError, TrajgenError
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import Robot
@@ -620,6 +620,9 @@ class LiveTrajectory:
         self._pieces: list[_Piece] = [_Piece(0, PiecewiseCubic(
             [0.0, 1.0], hold, joint_names=self.joint_names, kind="hold"), "hold", 0.0)]
         self._last_tick = -1
+        #: [(J,) rad/s^3, (J,) rad/s^2]: the largest |jerk| and acceleration jump of the
+        #: pieces already forgotten (see :meth:`sent_jerk`)
+        self._sent = [np.zeros(self.J), np.zeros(self.J)]
         self._version = 0
         self.events: list = []
         self._follow: dict | None = None
@@ -638,10 +641,50 @@ class LiveTrajectory:
             if tick > self._last_tick:
                 self._last_tick = int(tick)
             piece = self._piece_at(tick)
-            # Forget what no later tick can need (the piece before the active one).
+            # Forget what no later tick can need (the piece before the active one), once
+            # what it sent is counted.
             while len(self._pieces) > 1 and self._pieces[1].start <= self._last_tick:
+                self._count_sent(self._pieces[0], self._pieces[1], self._sent)
                 self._pieces.pop(0)
             return self._eval(piece, tick)
+
+    def sent_jerk(self) -> tuple[dict[str, float], dict[str, float]]:
+        """The largest |jerk| (rad/s^3) and acceleration jump (rad/s^2) per joint of what
+        was streamed up to :attr:`last_tick`, exact from the pieces (as
+        :func:`trajgen.stream.sent_jerk` for a run): 6 c3 of each segment a tick was
+        sampled in, the jumps at the knots crossed, at each switch (the new plan's
+        starting acceleration against the old one's there) and where a piece came to
+        rest."""
+        with self._lock:
+            sent = [a.copy() for a in self._sent]
+            if self._last_tick >= 0:
+                self._count_sent(self._pieces[0], None, sent)
+            return ({n: float(x) for n, x in zip(self.joint_names, sent[0])},
+                    {n: float(x) for n, x in zip(self.joint_names, sent[1])})
+
+    def _count_sent(self, piece: _Piece, successor: _Piece | None, sent) -> None:
+        """Add what ``piece`` sent, from its start tick up to the tick before
+        ``successor`` starts (None: up to last_tick), to ``sent`` [(J,) jerk, (J,) jump]."""
+        last = (successor.start if successor is not None else self._last_tick + 1) - 1
+        if last < piece.start:
+            return
+        tr = piece.traj
+        t, c = tr.times, tr.coeffs
+        reached = (last - piece.start) / self.rate          # local time of the last tick
+        used = t[:-1] <= reached
+        jerk, jump = sent
+        np.maximum(jerk, np.abs(6.0 * c[used, 3]).max(axis=0), out=jerk)
+        crossed = t[1:-1] <= reached
+        if crossed.any():
+            arriving, leaving = knot_accelerations(tr)
+            np.maximum(jump, np.abs(leaving[crossed] - arriving[crossed]).max(axis=0),
+                       out=jump)
+        if reached >= tr.t_end and np.any(tr.coeffs[:, 1:]):
+            np.maximum(jump, np.abs(tr.segment_ends(2)[-1]), out=jump)   # came to rest
+        if successor is not None:
+            before = self._eval(piece, successor.start).acceleration
+            after = self._eval(successor, successor.start).acceleration
+            np.maximum(jump, np.abs(after - before), out=jump)
 
     def state(self, tick: int | None = None) -> State:
         """The commanded state at ``tick`` (default: the last tick asked for, or 0)."""

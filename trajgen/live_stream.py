@@ -380,6 +380,7 @@ class LiveStreamer:
             stopped = "signal"
         result = self.checks._result(stopped, self.fault, stats, self.log, None,
                                      signal=self.signal, goal_error=self.goal_error)
+        result.jerk, result.acceleration_jump = self.trajectory.sent_jerk()
         try:
             stop = self.backend.stop()
             if stop.status == Status.FAULT:

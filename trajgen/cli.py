@@ -26,6 +26,7 @@ COMMAND_MODULES = [
     "trajgen.commands.run",
     "trajgen.commands.live",
     "trajgen.commands.emulate",
+    "trajgen.commands.teach",
     "trajgen.commands.scan",
     "trajgen.commands.bus_budget",
 ]

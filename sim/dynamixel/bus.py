@@ -65,8 +65,9 @@ from dataclasses import dataclass
 from trajgen.errors import InputError
 
 from . import protocol as p
-from .control_table import BAUD_RATES, check_ticks, get_model
+from .control_table import BAUD_RATES, RAD_PER_TICK, check_ticks, get_model
 from .faults import Faults
+from .hand import Hand
 from .protocol import ErrorCode, Instruction
 from .servo import Servo
 from .shafts import ProfileShafts, ShaftModel
@@ -185,7 +186,8 @@ class Chain:
     def __init__(self, servos, *, baud: int = 1_000_000, shafts: ShaftModel | None = None,
                  wire_timing: bool = False, clock: str = "realtime", lockstep_dt: float = 0.005,
                  return_delay: int | None = None, faults: Faults | None = None,
-                 packet_timeout: float = 0.010, poll: str = "select"):
+                 packet_timeout: float = 0.010, poll: str = "select",
+                 hand: Hand | None = None, hand_bus: str | None = None):
         if clock not in ("realtime", "lockstep"):
             raise InputError("unknown clock", key="clock", value=clock,
                              expected="'realtime' or 'lockstep'")
@@ -224,6 +226,12 @@ class Chain:
             self.servos[spec.id] = Servo(spec.id, spec.model, self.shafts, position=spec.position,
                                          baud_index=self._baud_index, firmware=spec.firmware,
                                          return_delay=rd)
+        #: the scripted hand (see :mod:`sim.dynamixel.hand`): its column of each servo id
+        #: it moves, and the time the chain's physics has advanced, s
+        self.hand = hand
+        self._hand_columns = {} if hand is None else hand.for_bus(hand_bus, set(self.servos))
+        self.hand_time = 0.0
+        self._follow_hand()
         self.parser = p.Parser(timeout=packet_timeout)
         self.lock = threading.RLock()
         self.stats = {"packets": 0, "crc_errors": 0, "replies": 0, "bytes_in": 0,
@@ -384,6 +392,19 @@ class Chain:
         self.shafts.advance(dt)
         for servo in self.servos.values():
             servo.advance_profile(dt)
+        if self.hand is not None:
+            self.hand_time += dt
+            self._follow_hand()
+
+    def _follow_hand(self) -> None:
+        """Put every servo the hand holds (torque off, or a compliant current-based
+        hold) on the hand's path at :attr:`hand_time`."""
+        t = self.hand_time
+        for dxl_id, column in self._hand_columns.items():
+            servo = self.servos[dxl_id]
+            if servo.yields_to_hand():
+                self.shafts.place(servo.index, self.hand.ticks(column, t) * RAD_PER_TICK,
+                                  self.hand.velocity(column, t) * RAD_PER_TICK)
 
     def _handle(self, item, now: float, send: bool = True) -> list:
         if self.wire_timing and send:

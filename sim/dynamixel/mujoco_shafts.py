@@ -144,6 +144,16 @@ class MujocoShafts(ShaftModel):
         self._ff_vel[index] = 0.0
         self._gen.reset(index, q)
 
+    def place(self, index, radians, velocity=0.0):
+        """The hand sets the joint's qpos and qvel (then mj_forward), once per advance of
+        the chain; the steps in between integrate it as the physics does."""
+        qadr, dadr = self._qadr[index], self._dadr[index]
+        self.data.qpos[qadr] = self._to_joint(index, radians)
+        self.data.qvel[dadr] = self.bindings[index][2] * velocity
+        if not self._torque[index]:
+            self.data.ctrl[self._act[index]] = self._gear[index] * self.data.qpos[qadr]
+        self._mujoco.mj_forward(self.model, self.data)
+
     def advance(self, dt):
         ts = float(self.model.opt.timestep)
         self._debt += dt

@@ -61,6 +61,7 @@ from .control_table import (CURRENT_POSITION, EXTENDED_POSITION, POSITION, RAD_P
                             RAD_S2_PER_ACCEL_UNIT, RAD_S_PER_VELOCITY_UNIT, VELOCITY, Model,
                             get_model)
 from .protocol import ALERT, ErrorCode
+from .hand import COMPLIANT_FRACTION
 from .shafts import ProfileShafts, ShaftModel
 
 
@@ -420,6 +421,17 @@ class Servo:
         self.turn_offset += raw - raw % 4096
         self.set("Goal Position", self._present_ticks())
         return ErrorCode.NONE
+
+    def yields_to_hand(self) -> bool:
+        """Whether a hand moves this shaft (see :mod:`sim.dynamixel.hand`): torque off, or
+        Current-based Position with Goal Current at most COMPLIANT_FRACTION of Current
+        Limit."""
+        if not self.torque:
+            return True
+        if self.get_stored("Operating Mode") != CURRENT_POSITION:
+            return False
+        limit = self.get_stored("Current Limit")
+        return abs(self.get_stored("Goal Current")) <= COMPLIANT_FRACTION * limit
 
     # ----------------------------------------------------------------- time and faults
     def advance_profile(self, dt: float) -> None:

@@ -61,6 +61,11 @@ class ShaftModel:
         """Torque on the shaft in N*m (0 when the model does not know)."""
         return 0.0
 
+    def place(self, index: int, radians: float, velocity: float = 0.0) -> None:
+        """Put shaft ``index`` at ``radians`` moving at ``velocity`` rad/s, as a hand
+        moves it (the scripted hand, :mod:`sim.dynamixel.hand`)."""
+        raise NotImplementedError(f"{type(self).__name__} cannot be moved by a hand")
+
     def close(self) -> None:
         """Release resources."""
 
@@ -137,6 +142,14 @@ class ProfileShafts(ShaftModel):
         s.position = s.goal = float(radians)
         s.velocity = s.acceleration = 0.0
         s.velocity_goal = None
+
+    def place(self, index, radians, velocity=0.0):
+        s = self._shafts[index]
+        s.position = float(radians)
+        s.velocity = float(velocity)
+        s.velocity_goal = None
+        if not s.torque:
+            s.goal = s.position
 
     def at_rest(self, index: int) -> bool:
         """Shaft ``index`` is still on its goal (advancing it changes nothing)."""

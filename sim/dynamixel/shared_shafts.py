@@ -143,6 +143,10 @@ class ShaftView(ShaftModel):
         with self.shared._cond:
             self.shared.world.stop(self.indices[index])
 
+    def place(self, index, radians, velocity=0.0):
+        with self.shared._cond:
+            self.shared.world.place(self.indices[index], radians, velocity)
+
     def advance(self, dt):
         if dt > 0:
             self.shared._advance(self, float(dt))

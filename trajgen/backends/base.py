@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import abc
 import enum
+from collections.abc import Sequence
 from typing import ClassVar, NamedTuple
 
 import numpy as np
@@ -171,6 +172,20 @@ class Backend(abc.ABC):
         measured pose is not the step's origin.
         """
         return None
+
+    #: whether :meth:`release` can take the torque off joints (``trajgen teach``)
+    can_release: ClassVar[bool] = False
+
+    def release(self, joints: Sequence[int]) -> CycleResult:
+        """Take the torque off ``joints`` (indices in the robot's joint order) so a hand
+        can move them (or a compliant hold, where the config asks for one); the others
+        keep holding.  A backend that cannot returns a fault and moves nothing."""
+        return fault(f"backend {self.name!r} cannot release torque")
+
+    def hold_present(self) -> CycleResult:
+        """Torque back on holding the pose the arm is in now: goal = the present position
+        first, then torque on (never a jump to an earlier setpoint)."""
+        return fault(f"backend {self.name!r} cannot release torque")
 
     def tool_position(self) -> np.ndarray | None:
         """Tool-tip position (3,) m in the world frame, when the backend knows it."""

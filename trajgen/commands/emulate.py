@@ -25,6 +25,7 @@ from sim.dynamixel import options as emulator
 from sim.dynamixel.bus import baud_index
 from sim.dynamixel.control_table import check_ticks, get_model
 from sim.dynamixel.faults import Faults
+from sim.dynamixel.hand import Hand, load_hand
 from sim.dynamixel.shared_shafts import shared_mujoco
 from trajgen.errors import ConfigError, InputError
 from trajgen.robot import Robot, load_robot
@@ -150,8 +151,14 @@ def chains_for_robot(robot: Robot | str | os.PathLike, *, physics: str = "first-
     if seed is not None:
         chain_kwargs.pop("faults", None)
 
+    hand = chain_kwargs.get("hand")
+    if hand is not None:
+        check_hand(robot, hand)
+
     def kwargs(k, name):
         out = dict(chain_kwargs)
+        if hand is not None:
+            out["hand_bus"] = name
         out.setdefault("baud", _bus_baud(robot, name))
         if seed is not None:
             out["faults"] = Faults(seed=seed + k)
@@ -176,6 +183,28 @@ def chains_for_robot(robot: Robot | str | os.PathLike, *, physics: str = "first-
         shared.world.close()
         raise
     return chains
+
+
+def check_hand(robot: Robot, hand: Hand) -> None:
+    """Every column of ``hand`` names a servo of ``robot`` (``NAME:ID`` with a bus of
+    it, a bare ID only where one bus has it); ConfigError naming the hand file's column."""
+    several = len(robot.buses) > 1
+    for name, dxl_id in hand.servos():
+        label = f"{name}:{dxl_id}" if name else str(dxl_id)
+        if name is not None and name not in robot.bus_names:
+            raise ConfigError("no bus of that name", file=hand.source, key="header",
+                              value=label, expected=f"NAME one of {list(robot.bus_names)}")
+        owners = [j for j in robot.joints if j.servo is not None and j.servo.id == dxl_id
+                  and (name is None or not several or j.bus == name)]
+        if not owners:
+            ids = [(f"{j.bus}:" if several else "") + str(j.servo.id)
+                   for j in robot.joints if j.servo is not None]
+            raise ConfigError("no servo of the robot with that id", file=hand.source,
+                              key="header", value=label, expected=f"one of {ids}")
+        if name is None and len({j.bus for j in owners}) > 1:
+            raise ConfigError("servo id on several buses", file=hand.source, key="header",
+                              value=label, expected="NAME:ID with NAME one of "
+                              f"{sorted({j.bus for j in owners})}")
 
 
 def _positions(robot: Robot, texts) -> dict[int, int]:
@@ -222,6 +251,10 @@ def add_arguments(parser) -> None:
                         help="start servo ID at Present Position TICKS instead of its "
                         "joint's zero, e.g. a whole turn (4096) off as an extended-position "
                         "servo reads after a power cycle (first-order physics; repeatable)")
+    parser.add_argument("--hand", type=Path, metavar="FILE.csv",
+                        help="a scripted hand: servos without torque follow this path, CSV "
+                        "header time,ID,... (NAME:ID on several buses), rows of s and ticks "
+                        "(for trajgen teach)")
 
 
 def run(args) -> int:
@@ -232,6 +265,8 @@ def run(args) -> int:
         raise InputError("start positions given with --physics mujoco", key="--position",
                          value=args.position[0], expected="no --position: the MJCF's state "
                          "is where the shafts start")
+    if args.hand is not None:
+        options["hand"] = load_hand(args.hand)
     chains = chains_for_robot(robot, physics=args.physics, mjcf=args.mjcf,
                               positions=positions, seed=args.seed, **options)
     emulator.arm_faults(chains, args)

@@ -97,7 +97,7 @@ import re
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -626,6 +626,27 @@ class DynamixelBackend(Backend):
         if time.monotonic() - t0 > self.period:
             return late("Sync Write took longer than a control period")
         return OK
+
+    can_release = True
+
+    def release(self, joints: Sequence[int]) -> CycleResult:
+        """Torque off at ``joints`` (indices in the robot's joint order), bus by bus
+        (:meth:`BusLink.release`: a ``current_position`` joint keeps its compliant hold)."""
+        wanted = set(int(j) for j in joints)
+        failed = []
+        for link in self.links:
+            ks = [k for k, i in enumerate(link.indices) if i in wanted]
+            if ks:
+                result = link.release(ks)
+                if not result.ok:
+                    failed.append(result.reason)
+        return fault("; ".join(failed)) if failed else OK
+
+    def hold_present(self) -> CycleResult:
+        """Goal Position = Present Position, then torque on, at every bus
+        (:meth:`BusLink.hold_present`); :meth:`held_setpoint` is then that pose."""
+        failed = [r.reason for r in (link.hold_present() for link in self.links) if not r.ok]
+        return fault("; ".join(failed)) if failed else OK
 
     def held_setpoint(self) -> np.ndarray | None:
         """The goal (J,) rad the servos hold: the last one written, else the Goal Position

@@ -220,6 +220,7 @@ class BusLink:
         self._held: np.ndarray | None = None     # goal ticks the servos hold, once open
         self._stop_after_open: CycleResult | None = None   # see open()
         self._enabled: list[int] = []
+        self._released: list[int] = []           # ids release() took the torque off
         self._armed = not self.watchdog
         self._read_s = 0.0
         self.slow_read = 0.0
@@ -821,6 +822,66 @@ class BusLink:
         """The goal ticks (n,) the servos hold: the last written, else the Goal Position
         read at open; None before."""
         return self._held
+
+    # -- teaching by hand --------------------------------------------------------------
+    def release(self, ks: Sequence[int]) -> CycleResult:
+        """Torque Enable 0 at the servos of this bus's joints ``ks`` (indices into this
+        link's joints), each confirmed by its status, with the retries; a
+        ``current_position`` joint keeps its torque: its Goal Current is the compliant
+        hold the config asks for.  The servos released are remembered for
+        :meth:`hold_present`."""
+        ids = [self.ids[k] for k in ks if self.modes[k] != "current_position"]
+        self._released = sorted(set(self._released) | set(ids))
+        try:
+            failed = self._set_torque(ids, 0)
+        except PORT_ERRORS as exc:
+            return fault(f"torque off failed, serial port lost{self.on_bus}: {exc}")
+        return fault(failed) if failed else OK
+
+    def hold_present(self) -> CycleResult:
+        """Hold the pose the arm is in: read Present Position, Sync Write it as Goal
+        Position to every servo, read Goal Position back, then Torque Enable 1 at the
+        released servos.  A present position outside its joint's ticks, or a goal that
+        did not take, is a fault and torque stays off (never a jump to another pose)."""
+        released = list(self._released)
+        try:
+            reason = self._read_now()
+            if reason:
+                return fault(f"cannot hold the present pose: {reason}")
+            ticks, bad = self.check_ticks(self.last)
+            if bad:
+                return fault(f"cannot hold the present pose: {bad}; move the joint back "
+                             "within its limits")
+            failed = self.write_ticks(ticks)
+            if failed:
+                return fault(failed)
+            got, missing, _ = self._group_read(GOAL_POSITION, self.ids)
+            wrong = [i for i in self.ids if i not in missing and int.from_bytes(
+                got[i].data, "little", signed=True) != int(ticks[self._index[i]])]
+            if missing or wrong:
+                return fault(f"Goal Position = present not confirmed at "
+                             f"{self._joints(sorted(set(missing) | set(wrong)))}; torque "
+                             "left off")
+            failed = self._set_torque(released, 1)
+        except PORT_ERRORS as exc:
+            return fault(f"hold failed, serial port lost{self.on_bus}: {exc}")
+        if failed:
+            return fault(failed)
+        self._released = []
+        return OK
+
+    def _set_torque(self, ids: Sequence[int], value: int) -> str:
+        """Torque Enable ``value`` at ``ids``, one acknowledged write each with the
+        retries: '' or what was not confirmed."""
+        ph, port, address = self.ph, self.port, TORQUE_ENABLE.address
+        failed = []
+        for dxl_id in ids:
+            outcome = transact(lambda: (None, *ph.write1ByteTxRx(port, dxl_id, address, value)),
+                               self._attempts())
+            if not outcome.answered or outcome.refused:
+                failed.append(f"{self._joint(dxl_id)}: {outcome.cause()}")
+        return (f"Torque Enable {value} not confirmed at {'; '.join(failed)} after "
+                f"{self._attempts()} attempts" if failed else "")
 
     def _arm_watchdog(self, ids: list[int] | None = None) -> None:
         """Bus Watchdog on at every servo (or ``ids``) with one Sync Write (98, 1 byte),

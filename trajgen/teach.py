@@ -1,0 +1,351 @@
+"""Teaching by hand: release the joints, record the arm at the servo rate, capture
+keyframes on key presses (or keep the fewest that reproduce the whole recording), give the
+torque back holding the pose, and write a motion file.
+
+Pieces, in the order ``trajgen teach`` uses them:
+
+* :func:`load_keys`: a key script, one press a line (``WHEN KEY``), for deterministic
+  runs; :class:`TerminalKeys` reads the keyboard (or lines of stdin) instead.
+* :func:`record`: the loop.  Every tick (tick k at ``k / rate`` s) it reads Present
+  Position and writes a goal: the present position for the taught joints (a servo
+  without torque does not move for it; the compliant ``current_position`` joints stay
+  where the hand left them) and the held pose for the others.  The write is the tick of
+  a lockstep emulator, whose hand then moves one period on, so a run on the lockstep clock
+  is deterministic; on the realtime clock the loop keeps absolute deadlines.  Whatever
+  ends it, the torque comes back through :meth:`Backend.hold_present` (goal = present,
+  then torque on).
+* :func:`fit_keyframes` (``--auto``): greedy insertion, then pruning (see there).
+* :func:`write_taught`: the motion file, positions by joint name in ``deg`` or ``rad``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import select
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from trajgen.backends.base import Backend, CycleResult
+from trajgen.errors import ConfigError, InputError
+from trajgen.motion import UNITS, _toml_string
+from trajgen.piecewise import PiecewiseCubic
+from trajgen.robot import Robot
+from trajgen.splines import build as build_spline
+
+#: what a key press does: capture a keyframe, or finish
+KEYS = {"enter": "keyframe", "space": "keyframe", "q": "finish"}
+#: the kinds --auto fits (a Hermite curve needs velocities a recording does not give)
+FIT_KINDS = ("catmull_rom", "monotone", "linear")
+
+
+@dataclass(frozen=True)
+class KeyPress:
+    """One key press: ``tick`` from the start of teaching, ``key`` one of :data:`KEYS`."""
+
+    tick: int
+    key: str
+
+
+def load_keys(path: str | os.PathLike, rate_hz: float) -> list[KeyPress]:
+    """A key script: one press a line, ``WHEN KEY``; WHEN in s (``1.5`` or ``1.5s``) or in
+    ticks (``300t``) from the start, KEY ``enter`` (the default), ``space`` or ``q``
+    (finish; the script also finishes after its last press); ``#`` starts a comment.
+    Presses strictly later one after the other (in ticks at ``rate_hz``), at least two
+    keyframes; ConfigError naming the file and line otherwise."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read the key script ({getattr(exc, 'strerror', None) or exc})",
+                          file=path) from None
+    presses: list[KeyPress] = []
+    for n, line in enumerate(text.splitlines(), 1):
+        words = line.split("#", 1)[0].split()
+        if not words:
+            continue
+        where = dict(file=path, key=f"line {n}", value=line.strip())
+        if len(words) > 2 or (len(words) == 2 and words[1].lower() not in KEYS):
+            raise ConfigError("not a key press", **where,
+                              expected=f"WHEN [KEY], KEY one of {list(KEYS)}")
+        key = words[1].lower() if len(words) == 2 else "enter"
+        when = words[0].lower()
+        try:
+            if when.endswith("t"):
+                tick = int(when[:-1])
+            else:
+                seconds = float(when[:-1] if when.endswith("s") else when)
+                if not math.isfinite(seconds):
+                    raise ValueError
+                tick = int(round(seconds * rate_hz))
+        except ValueError:
+            raise ConfigError("not a time", **where,
+                              expected="seconds (1.5 or 1.5s) or ticks (300t)") from None
+        if tick < 0:
+            raise ConfigError("a press before the start", **where, expected="a time >= 0")
+        if presses and presses[-1].key == "q":
+            raise ConfigError("a press after q", **where, expected="nothing after q")
+        if presses and tick <= presses[-1].tick:
+            raise ConfigError("presses must be in time order, one per tick", **where,
+                              expected=f"later than tick {presses[-1].tick} "
+                              f"({presses[-1].tick / rate_hz:g} s) at {rate_hz:g} Hz")
+        presses.append(KeyPress(tick, key))
+    return presses
+
+
+class ScriptedKeys:
+    """The presses of a key script, by tick; finished after the last one."""
+
+    def __init__(self, presses: Sequence[KeyPress]):
+        self._by_tick = {p.tick: p.key for p in presses}
+        self.last_tick = max(self._by_tick, default=0)
+
+    def at(self, tick: int) -> str | None:
+        return self._by_tick.get(tick, "q" if tick > self.last_tick else None)
+
+    def close(self) -> None:
+        pass
+
+
+class TerminalKeys:
+    """Presses from the keyboard: Enter or space capture, q finishes (the terminal in
+    cbreak mode while teaching); from a pipe, one line a press (``q`` finishes, end of
+    input too)."""
+
+    def __init__(self, stream=None):
+        self.stream = stream if stream is not None else sys.stdin
+        self.fd = self.stream.fileno()
+        self.tty = os.isatty(self.fd)
+        self._saved = None
+        if self.tty:
+            import termios
+            import tty
+
+            self._saved = termios.tcgetattr(self.fd)
+            tty.setcbreak(self.fd)
+        self._buffer = b""
+        self._eof = False
+
+    def at(self, tick: int) -> str | None:
+        if self._eof:
+            return "q"
+        if select.select([self.fd], [], [], 0)[0]:
+            data = os.read(self.fd, 1024)
+            if not data:
+                self._eof = True
+            self._buffer += data
+        if self.tty:
+            while self._buffer:
+                ch, self._buffer = self._buffer[:1], self._buffer[1:]
+                if ch in (b"\n", b"\r"):
+                    return "enter"
+                if ch == b" ":
+                    return "space"
+                if ch in (b"q", b"Q"):
+                    return "q"
+            return None
+        if b"\n" in self._buffer:
+            line, _, self._buffer = self._buffer.partition(b"\n")
+            return "q" if line.strip().lower() == b"q" else "enter"
+        return "q" if self._eof else None
+
+    def close(self) -> None:
+        if self._saved is not None:
+            import termios
+
+            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._saved)
+            self._saved = None
+
+
+@dataclass
+class Recording:
+    """What :func:`record` saw: ``times`` (N,) s (tick / rate), ``positions`` (N, J) rad
+    (Present Position each tick), the ``keyframes`` (row indices) the presses captured,
+    the ``hold`` result (torque back on at the present pose), and ``fault`` ('' or why the
+    recording stopped early)."""
+
+    times: np.ndarray
+    positions: np.ndarray
+    keyframes: list[int] = field(default_factory=list)
+    hold: CycleResult | None = None
+    fault: str = ""
+
+
+def record(backend: Backend, taught: Sequence[int], keys, *, max_ticks: int | None = None,
+           on_tick: Callable[[int, float, np.ndarray], None] | None = None,
+           on_keyframe: Callable[[int, float, np.ndarray], None] | None = None) -> Recording:
+    """Release ``taught`` (joint indices) on the open ``backend``, record until ``keys``
+    says q (or ``max_ticks``, or a fault), then hold the present pose (always, also
+    after a fault or an interrupt).  ``keys.at(tick)`` gives the press at a tick
+    ("enter", "space", "q" or None)."""
+    n = backend.n_joints
+    taught_mask = np.zeros(n, dtype=bool)
+    taught_mask[list(taught)] = True
+    held = backend.held_setpoint()
+    if held is None:
+        held = backend.read().positions.copy()
+    lower = np.array([j.lower for j in backend.robot.joints])
+    upper = np.array([j.upper for j in backend.robot.joints])
+    times: list[float] = []
+    rows: list[np.ndarray] = []
+    rec = Recording(np.zeros(0), np.zeros((0, n)))
+    released = backend.release(list(taught))
+    try:
+        if not released.ok:
+            rec.fault = released.reason
+            return rec
+        period, realtime = backend.period, backend.clock == "realtime"
+        t0 = time.monotonic()
+        k = 0
+        while max_ticks is None or k < max_ticks:
+            state = backend.read()
+            if state.fault:
+                rec.fault = state.fault
+                break
+            q = np.asarray(state.positions, dtype=float)
+            t = k * period
+            times.append(t)
+            rows.append(q.copy())
+            press = keys.at(k)
+            if press in ("enter", "space"):
+                rec.keyframes.append(len(rows) - 1)
+                if on_keyframe is not None:
+                    on_keyframe(len(rec.keyframes), t, q)
+            if on_tick is not None:
+                on_tick(k, t, q)
+            # a servo without torque ignores its goal: the present one (inside the
+            # joint's range, which the bus refuses beyond) leaves nothing to jump to
+            goal = np.where(taught_mask, np.clip(q, lower, upper), held)
+            result = backend.write(goal)
+            if not result.ok:
+                rec.fault = result.reason
+                break
+            if press == "q":
+                break
+            k += 1
+            if realtime:
+                deadline = t0 + k * period
+                now = time.monotonic()
+                if now < deadline:
+                    time.sleep(deadline - now)
+                else:                         # late: skip the ticks gone, never burst
+                    k = max(k, int((now - t0) / period))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rec.hold = backend.hold_present()
+        rec.times = np.array(times)
+        rec.positions = np.array(rows).reshape(len(rows), n)
+    return rec
+
+
+@dataclass
+class Fit:
+    """The keyframes :func:`fit_keyframes` kept: ``indices`` (K,) into the recording,
+    ``error`` the largest |trajectory - recording| at any recorded sample and joint, rad,
+    ``trajectory`` the curve through them."""
+
+    indices: np.ndarray
+    error: float
+    trajectory: PiecewiseCubic
+
+
+def _curve(kind: str, times: np.ndarray, positions: np.ndarray) -> PiecewiseCubic:
+    # what load_motion builds from the written file: clamped ends, held joints still
+    return build_spline(kind, times, positions, ends="clamped", still_holds=True)
+
+
+def _errors(kind, times, positions, keep) -> tuple[np.ndarray, PiecewiseCubic]:
+    traj = _curve(kind, times[keep], positions[keep])
+    return np.abs(traj(times) - positions).max(axis=1), traj
+
+
+def fit_keyframes(times: np.ndarray, positions: np.ndarray, *, kind: str = "catmull_rom",
+                  tolerance: float = 0.01) -> Fit:
+    """The fewest keyframes (found greedily) whose ``kind`` trajectory stays within
+    ``tolerance`` rad of the recording ``positions`` (N, J) at every sample ``times``
+    (N,), checked against the actual spline's evaluation.
+
+    Method: start from the first and last samples; while some sample is off by more
+    than the tolerance, insert, in every gap between kept samples that has one, the gap's
+    worst sample (Catmull-Rom tangents reach one keyframe further, so the errors are
+    evaluated again after each round).  Then prune: drop each inner keyframe, in order,
+    whose removal keeps every sample within the tolerance.
+    """
+    times = np.asarray(times, dtype=float)
+    positions = np.asarray(positions, dtype=float)
+    if kind not in FIT_KINDS:
+        raise InputError("not a kind --auto can fit", key="--kind", value=kind,
+                         expected=f"one of {list(FIT_KINDS)}")
+    if times.size < 2:
+        raise InputError("too short a recording to fit", key="recording", value=times.size,
+                         expected="at least 2 samples")
+    keep = np.array([0, times.size - 1])
+    while True:
+        err, traj = _errors(kind, times, positions, keep)
+        if err.max() <= tolerance:
+            break
+        worst = []
+        for a, b in zip(keep[:-1], keep[1:]):
+            if b - a > 1:
+                m = a + 1 + int(np.argmax(err[a + 1:b]))
+                if err[m] > tolerance:
+                    worst.append(m)
+        if not worst:            # only kept samples are off: cannot happen, but never loop
+            break
+        keep = np.union1d(keep, worst)
+    k = 1
+    while k < keep.size - 1:
+        trial = np.delete(keep, k)
+        err_trial, traj_trial = _errors(kind, times, positions, trial)
+        if err_trial.max() <= tolerance:
+            keep, err, traj = trial, err_trial, traj_trial
+        else:
+            k += 1
+    return Fit(keep, float(err.max()), traj)
+
+
+def every_kth_error(times: np.ndarray, positions: np.ndarray, k: int, *,
+                    kind: str = "catmull_rom") -> tuple[int, float]:
+    """The peer of :func:`fit_keyframes`: keep every ``k``-th sample (and the last);
+    (keyframes kept, largest error at the samples, rad)."""
+    keep = np.unique(np.r_[np.arange(0, times.size, k), times.size - 1])
+    err, _ = _errors(kind, np.asarray(times, float), np.asarray(positions, float), keep)
+    return int(keep.size), float(err.max())
+
+
+def write_taught(path: str | os.PathLike, robot: Robot, times: np.ndarray,
+                 positions: np.ndarray, *, kind: str = "catmull_rom", units: str = "deg",
+                 note: str = "") -> Path:
+    """Write keyframes ``times`` (K,) s and ``positions`` (K, J) rad as a motion file for
+    ``robot``: positions by joint name in ``units``, every float to its last bit, the
+    robot named by its path relative to the file.  Returns the path."""
+    path = Path(path)
+    if robot.path is None:
+        raise ConfigError("the robot was not read from a file, so the motion could not "
+                          "name it", key="robot", value=robot.name,
+                          expected="a robot loaded with load_robot")
+    scale = UNITS[units]
+    relative = Path(os.path.relpath(Path(robot.path).resolve(), path.resolve().parent))
+    lines = [f"# {line}" for line in note.splitlines()]
+    lines += [f"robot = {_toml_string(relative.as_posix())}", f"kind = {_toml_string(kind)}"]
+    if kind != "linear":
+        lines.append('ends = "clamped"')
+    lines.append(f"units = {_toml_string(units)}")
+    names = robot.joint_names
+    for t, row in zip(np.asarray(times, float), np.asarray(positions, float)):
+        values = ", ".join(f"{_toml_string(name)} = {float(v / scale)!r}"
+                           for name, v in zip(names, row))
+        lines += ["", "[[keyframes]]", f"time = {float(t)!r}", f"positions = {{ {values} }}"]
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("\n".join(lines) + "\n")
+    except OSError as exc:
+        raise ConfigError(f"cannot write the motion file ({exc.strerror or exc})",
+                          file=path) from None
+    return path

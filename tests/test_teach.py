@@ -457,3 +457,39 @@ def test_the_readme_teach_example_runs_with_the_path_it_prints(tmp_path):
                       [-0.4, 0.1, 0.1, 0.3]])
     np.testing.assert_allclose(motion.positions, poses, atol=RAD_PER_TICK)
     assert "keyframe 4 at 4.500 s" in proc.stdout and "clean" in proc.stdout
+
+
+def test_realtime_teaching_takes_key_presses_from_a_pipe(tmp_path):
+    # the realtime clock and the keyboard's stand-in: lines on stdin (q finishes)
+    import time
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    hand = ROOT / "configs" / "teach" / "omx_hand.csv"
+    emulator = subprocess.Popen([sys.executable, "-m", "trajgen", "emulate", "--robot",
+                                 str(OMX), "--hand", str(hand), "--return-delay", "0"],
+                                cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+    out = tmp_path / "realtime.toml"
+    try:
+        pty = emulator.stdout.readline().strip()
+        teach = subprocess.Popen([sys.executable, "-m", "trajgen", "teach", str(OMX),
+                                  "--port", pty, "--kind", "monotone", "--units", "rad",
+                                  "-o", str(out), "--option", "watchdog_ms=1000"],
+                                 cwd=ROOT, env=env, stdin=subprocess.PIPE,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert teach.stdout.readline().startswith("teaching joint1, joint2")
+        start = time.monotonic()
+        for at in (0.1, 1.0, 2.0):
+            time.sleep(max(0.0, start + at - time.monotonic()))
+            teach.stdin.write("\n")
+            teach.stdin.flush()
+        time.sleep(max(0.0, start + 2.3 - time.monotonic()))
+        stdout, stderr = teach.communicate("q\n", timeout=60)
+    finally:
+        emulator.terminate()
+        assert emulator.wait(timeout=30) == 0
+    assert teach.returncode == 0, stderr
+    assert stdout.count("keyframe ") == 3 and "torque back on" in stdout
+    motion = load_motion(out)
+    np.testing.assert_allclose(np.diff(motion.times), [0.9, 1.0], atol=0.1)
+    np.testing.assert_allclose(motion.positions[0], 0.0, atol=RAD_PER_TICK)   # at rest
+    assert np.abs(motion.positions[2] - motion.positions[0]).max() > 0.2      # it moved

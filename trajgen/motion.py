@@ -487,6 +487,12 @@ def write_motion(path: str | Path, motion: Motion, trajectory: PiecewiseCubic | 
                   f"positions = {_toml_floats(positions[k])}"]
         if kind == "hermite":
             lines.append(f"velocities = {_toml_floats(traj.velocities_out[k])}")
+    return write_motion_lines(path, lines)
+
+
+def write_motion_lines(path: Path, lines: list[str]) -> Path:
+    """Write a motion file's ``lines`` to ``path`` (folders made); ConfigError naming
+    the file when it cannot be written."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text("\n".join(lines) + "\n")

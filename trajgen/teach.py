@@ -33,7 +33,7 @@ import numpy as np
 
 from trajgen.backends.base import Backend, CycleResult
 from trajgen.errors import ConfigError, InputError
-from trajgen.motion import UNITS, _toml_string
+from trajgen.motion import UNITS, _toml_string, write_motion_lines
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import Robot
 from trajgen.splines import build as build_spline
@@ -342,10 +342,4 @@ def write_taught(path: str | os.PathLike, robot: Robot, times: np.ndarray,
         values = ", ".join(f"{_toml_string(name)} = {float(v / scale)!r}"
                            for name, v in zip(names, row))
         lines += ["", "[[keyframes]]", f"time = {float(t)!r}", f"positions = {{ {values} }}"]
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text("\n".join(lines) + "\n")
-    except OSError as exc:
-        raise ConfigError(f"cannot write the motion file ({exc.strerror or exc})",
-                          file=path) from None
-    return path
+    return write_motion_lines(path, lines)

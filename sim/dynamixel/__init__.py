@@ -13,6 +13,7 @@ Modules, one concept each::
     bus            Chain: the servos behind a pty, served in a thread, answering only at
                    its servos' baud; chain_with_physics
     faults         Faults: scriptable fault injection with counters
+    hand           the scripted hand: servos without torque follow a recorded path
     options        the command-line options of physics, bus, clock and faults, their
                    set-up and serving (shared with ``trajgen emulate``)
     __main__       ``python -m sim.dynamixel --servo ID:MODEL ...``: the servos on the line

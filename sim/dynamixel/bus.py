@@ -180,7 +180,9 @@ class Chain:
     :meth:`servo` finds one by the id it answers to now (a Write to ID(7) changes it).
     ``stats`` counts packets, crc_errors, replies, bytes_in, bytes_out and write_overflow
     (replies the host did not read fast enough to fit in the pty buffer).  Use
-    :meth:`feed` to drive the chain without a pty.
+    :meth:`feed` to drive the chain without a pty.  ``hand``: a
+    :class:`~sim.dynamixel.hand.Hand` whose columns of bus ``hand_bus`` (and bare ids)
+    move this chain's servos without torque, on the chain's clock (:attr:`hand_time`).
     """
 
     def __init__(self, servos, *, baud: int = 1_000_000, shafts: ShaftModel | None = None,

@@ -139,8 +139,8 @@ class _Display:
     def _table(self, t: float, q, keyframes: int):
         from rich.table import Table
 
-        table = Table(title=f"teaching: {t:6.2f} s, {keyframes} keyframe(s) "
-                      "(Enter/space: keyframe, q: finish)")
+        table = Table(title=f"teaching: {t:6.2f} s, {keyframes} keyframe(s)",
+                      caption="Enter/space: keyframe, q: finish", min_width=40)
         table.add_column("joint")
         table.add_column(self.units, justify="right")
         for k, name in enumerate(self.robot.joint_names):

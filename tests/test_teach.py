@@ -196,13 +196,14 @@ def test_the_hand_moves_a_compliant_current_based_hold(tmp_path):
 
 
 # ------------------------------------------------------------------ keyframes by key presses
-def test_key_presses_capture_keyframes_at_the_hands_poses(tmp_path, capsys):
+@pytest.mark.parametrize("physics", ["first-order", "mujoco"])
+def test_key_presses_capture_keyframes_at_the_hands_poses(tmp_path, capsys, physics):
     hand_path = _corner_hand(tmp_path)
     hand = load_hand(hand_path)
-    offset = _open_offset(hand_path)
+    offset = _open_offset(hand_path, physics)
     keys = _keys(tmp_path, "0.0\n0.6 enter\n180t space\n1.75\n2.4 enter\n2.5 q\n")
     out = tmp_path / "taught.toml"
-    with _chain(hand_path) as chain:
+    with _chain(hand_path, physics) as chain:
         code = _teach(chain, out, "--keys", keys, "--kind", "monotone", "--units", "rad")
         end = chain.hand_time
     text = capsys.readouterr().out

@@ -23,7 +23,8 @@ from trajgen.commands.emulate import chain_for_robot, chains_for_robot
 from trajgen.errors import ConfigError
 from trajgen.motion import load_motion
 from trajgen.robot import load_robot
-from trajgen.teach import every_kth_error, fit_keyframes, load_keys
+from trajgen.teach import (KeyPress, ScriptedKeys, every_kth_error, fit_keyframes,
+                           load_keys)
 
 ROOT = Path(__file__).resolve().parents[1]
 OMX = ROOT / "configs" / "robots" / "open_manipulator_x.toml"
@@ -358,7 +359,7 @@ def test_torque_returns_only_after_goal_equals_present(tmp_path):
 
 # ------------------------------------------------------------------ bad input
 @pytest.mark.parametrize("case", ["joint", "keys", "keys_order", "one_key", "output",
-                                  "mujoco", "lockstep_live", "tolerance"])
+                                  "mujoco", "lockstep_live", "tolerance", "read_every"])
 def test_bad_input_is_exit_2_in_one_line_and_nothing_is_sent(tmp_path, capsys, case):
     hand_path = _corner_hand(tmp_path)
     good = _keys(tmp_path, "0\n1\n1.5 q\n")
@@ -369,7 +370,8 @@ def test_bad_input_is_exit_2_in_one_line_and_nothing_is_sent(tmp_path, capsys, c
             "output": ["--keys", good],
             "mujoco": ["--keys", good, "--backend", "mujoco"],
             "lockstep_live": [],
-            "tolerance": ["--keys", good, "--auto", "--tolerance", "-1"]}[case]
+            "tolerance": ["--keys", good, "--auto", "--tolerance", "-1"],
+            "read_every": ["--keys", good, "--option", "read_every=2"]}[case]
     out = tmp_path / "out.toml"
     if case == "output":                       # a folder that is a file: root cannot either
         (tmp_path / "a_file").write_text("")
@@ -384,7 +386,7 @@ def test_bad_input_is_exit_2_in_one_line_and_nothing_is_sent(tmp_path, capsys, c
     expect = {"joint": "elbow", "keys": "not a time", "keys_order": "in time order",
               "one_key": "fewer than 2", "output": "-o", "lockstep_live": "--keys",
               "mujoco": "teach needs a backend that can release torque",
-              "tolerance": "--tolerance"}[case]
+              "tolerance": "--tolerance", "read_every": "read_every"}[case]
     assert expect in err
 
 
@@ -399,6 +401,13 @@ def test_key_script_forms():
         os.unlink(f.name)
     assert [(p.tick, p.key) for p in presses] == [(100, "enter"), (200, "space"),
                                                   (300, "enter"), (400, "q")]
+
+
+def test_a_scripted_press_at_a_skipped_tick_comes_at_the_next_one():
+    keys = ScriptedKeys([KeyPress(3, "enter"), KeyPress(4, "space"), KeyPress(9, "enter")])
+    # realtime ticks 0, 1, 5 (2-4 skipped: late), 6, ... 10
+    assert [keys.at(k) for k in (0, 1, 5, 6, 7, 9, 10)] == [None, None, "enter", "space",
+                                                            None, "enter", "q"]
 
 
 def test_teaching_a_robot_on_two_buses_with_one_hand_file(tmp_path):

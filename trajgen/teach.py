@@ -99,14 +99,22 @@ def load_keys(path: str | os.PathLike, rate_hz: float) -> list[KeyPress]:
 
 
 class ScriptedKeys:
-    """The presses of a key script, by tick; finished after the last one."""
+    """The presses of a key script, each at the first tick at or after its own (on the
+    realtime clock a late tick may be skipped; its press is not); finished after the
+    last one."""
 
     def __init__(self, presses: Sequence[KeyPress]):
-        self._by_tick = {p.tick: p.key for p in presses}
-        self.last_tick = max(self._by_tick, default=0)
+        self._presses = sorted(presses, key=lambda p: p.tick)
+        self._next = 0
 
     def at(self, tick: int) -> str | None:
-        return self._by_tick.get(tick, "q" if tick > self.last_tick else None)
+        if self._next < len(self._presses):
+            press = self._presses[self._next]
+            if press.tick > tick:
+                return None
+            self._next += 1
+            return press.key
+        return "q"
 
     def close(self) -> None:
         pass

@@ -201,6 +201,9 @@ def run(args: argparse.Namespace) -> int:
                            value=args.backend, expected="dynamixel (on hardware, or on "
                            "trajgen emulate --hand FILE)")
     options = backend_options(args, cls)
+    if str(options.get("read_every", "1")).strip() != "1":
+        raise InputError("teach reads every tick", key="--option read_every",
+                         value=options["read_every"], expected="1 (the default)")
     try:
         backend = cls(robot, rate_hz=rate, clock=args.clock, **options)
     except TrajgenError as exc:

@@ -15,6 +15,9 @@ every place where the curve
 - jumps in acceleration by more than a bound at a knot where the
   velocity is continuous (and at a start or stop from rest)             kind "acceleration_jump"
 
+A tool-space motion's report also has "tool_deviation" rows (hard; added by
+:meth:`trajgen.tool.ToolPlan.checked`, not found here).
+
 The :class:`CheckReport` is array-backed: one row per violation in numpy columns; Python
 objects are made only when someone iterates over ``report.violations``.  Repairs are in
 :mod:`trajgen.repair` (tangents) and :mod:`trajgen.retiming` (times).
@@ -37,12 +40,12 @@ if TYPE_CHECKING:
 
 #: Every kind a violation can have, in report order.
 VIOLATION_KINDS = ("bracket", "position", "velocity", "acceleration", "velocity_jump",
-                   "jerk", "acceleration_jump")
+                   "jerk", "acceleration_jump", "tool_deviation")
 #: Kinds that make a trajectory unsafe to stream: the robot would leave its envelope, or
 #: (a velocity jump) be asked for an unbounded acceleration.  Bracket overshoot is a
 #: shape finding: reported, repairable, but inside the limits it is safe to run.
 HARD_KINDS = ("position", "velocity", "acceleration", "velocity_jump", "jerk",
-              "acceleration_jump")
+              "acceleration_jump", "tool_deviation")
 _KIND_CODE = {k: i for i, k in enumerate(VIOLATION_KINDS)}
 
 #: Segments above which limits (J,) are tiled to the grid before comparing.

@@ -153,6 +153,8 @@ class Gated:
             out["before"] = self.first_report.to_dict()
         out["refusal"] = self.refusal
         out["hints"] = list(self.hints)
+        if self.motion.tool is not None:
+            out["tool"] = self.motion.tool.to_dict(self.trajectory)
         return out
 
 
@@ -200,7 +202,10 @@ def check_motion(motion: Motion, trajectory: PiecewiseCubic | None = None, *,
     check_bounds(motion, trajectory, rate_hz=rate_hz)
     traj = motion.trajectory if trajectory is None else trajectory
     tolerance = check_tolerance(tolerance)
-    return check_robot(traj, motion.robot, tolerance=tolerance, from_rest=True)
+    report = check_robot(traj, motion.robot, tolerance=tolerance, from_rest=True)
+    if motion.tool is not None:          # a tool-space motion: its path and deviation too
+        report = motion.tool.checked(traj, report, tolerance)
+    return report
 
 
 #: Most segments :meth:`Gated.fix` searches flags for (up to five gate passes each)
@@ -221,6 +226,9 @@ def _advice(kinds: set[str]) -> str:
         out.append("start and end at rest and give every keyframe one velocity")
     if kinds & {"velocity", "acceleration", "jerk"}:
         out.append("space the keyframes further apart")
+    if "tool_deviation" in kinds:
+        out.append("add keyframes where the tool path bends, or raise the motion's "
+                   "tolerance")
     if "acceleration_jump" in kinds:
         out.append("use kind = 'c2' (continuous acceleration through the keyframes) or "
                    "untimed waypoints with kind = 'hermite', which plans jerk-limited "

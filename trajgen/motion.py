@@ -76,6 +76,8 @@ class Motion:
     speed: float | None = None
     units: str = "rad"
     held_joints: str = "still"
+    #: a tool-space motion's :class:`trajgen.tool.ToolPlan` (None in joint space)
+    tool: object | None = None
 
     @property
     def timed(self) -> bool:
@@ -85,6 +87,9 @@ class Motion:
     def describe(self) -> str:
         """One line: file, robot, kind, keyframes, knots, joints, duration."""
         traj = self.trajectory
+        if self.tool is not None:
+            return (f"{self.path}: robot {self.robot.name}, {self.tool.describe()}, "
+                    f"{traj.n_joints} joints, {traj.duration:.3f} s")
         knots = traj.times.size
         extra = f" ({knots} knots)" if knots != self.times.size else ""
         return (f"{self.path}: robot {self.robot.name}, {self.kind} (ends {self.ends}), "
@@ -92,7 +97,9 @@ class Motion:
                 f"{traj.duration:.3f} s")
 
 
-_MOTION_KEYS = {"robot", "kind", "ends", "tension", "held_joints", "units", "playback",
+#: what a motion file's keyframes give: joint positions, or the pose of the tool
+SPACES = ("joint", "tool")
+_MOTION_KEYS = {"robot", "space", "kind", "ends", "tension", "held_joints", "units", "playback",
                 "cycles", "keyframes", "description", "hold", "speed"}
 HELD_JOINTS = ("still", "swing")
 _KEYFRAME_KEYS = {"time", "positions", "velocities"}
@@ -160,12 +167,16 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
     """
     path = Path(path)
     top = Table(read_toml(path), path)
-    top.unknown_keys(_MOTION_KEYS)
+    space = top.string("space", default="joint", choices=SPACES)
+    if space == "joint":
+        top.unknown_keys(_MOTION_KEYS)
     top.string("description", default="")      # free text for people, but text
     if robot is None:
         robot = load_robot(_robot_path(top, path))
     elif not isinstance(robot, Robot):
         robot = load_robot(robot)
+    if space == "tool":
+        return _tool_motion(top, path, robot, units)
     kind = top.string("kind", default="catmull_rom", choices=list(SPLINE_KINDS))
     ends = top.string("ends", default="clamped", choices=list(ENDS))
     tension = float(top.number("tension", default=0.0))
@@ -250,6 +261,22 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
                           expected=exc.expected) from None
     return Motion(path, robot, kind, ends, tension, playback, cycles, t, pos, vel, traj,
                   units=units, held_joints=held)
+
+
+def _tool_motion(top: Table, path: Path, robot: Robot, units: str | None) -> Motion:
+    """A tool-space motion (see :mod:`trajgen.tool`): its joint trajectory is the fit of
+    the IK solutions, and its knots are the motion's keyframes."""
+    from trajgen.tool import read_tool_motion
+
+    if units is None:
+        units = top.string("units", default="rad", choices=list(UNITS))
+    elif units not in UNITS:
+        raise ConfigError("unknown unit", key="units", value=units,
+                          expected=f"one of {list(UNITS)}")
+    plan = read_tool_motion(top, path, robot, UNITS[units])
+    traj = plan.trajectory
+    return Motion(path, robot, traj.kind, "clamped", 0.0, "once", 1, traj.times,
+                  traj.positions, None, traj, units=units, tool=plan)
 
 
 def _keyframe_times(frames: list[Table]) -> np.ndarray:

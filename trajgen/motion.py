@@ -273,7 +273,7 @@ def _tool_motion(top: Table, path: Path, robot: Robot, units: str | None) -> Mot
     elif units not in UNITS:
         raise ConfigError("unknown unit", key="units", value=units,
                           expected=f"one of {list(UNITS)}")
-    plan = read_tool_motion(top, path, robot, UNITS[units])
+    plan = read_tool_motion(top, path, robot, UNITS[units], _keyframe_times)
     traj = plan.trajectory
     return Motion(path, robot, traj.kind, "clamped", 0.0, "once", 1, traj.times,
                   traj.positions, None, traj, units=units, tool=plan)

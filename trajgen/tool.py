@@ -526,11 +526,22 @@ def solve_path(robot: Robot, path: ToolPath, *, tolerance: tuple[float, float] =
     bad = np.flatnonzero((res_mm > tolerance[0]) | (res_deg > tolerance[1]))
     if bad.size:
         n = int(bad[0])
+        at, mm, deg = float(t[n]), float(res_mm[n]), float(res_deg[n])
+        # the path leaves the arm's reach on its way to a keyframe: name that keyframe
+        # when it is out of reach itself (solved from the last pose reached)
+        later = path.keyframe_times[path.keyframe_times >= at]
+        if later.size and later[0] != at:
+            start = q[n - 1] if n else seed
+            one = np.array([later[0]])
+            _, k_mm, k_deg = kin.solve(one, path.position(one), path.orientation(one),
+                                       start, tolerance)
+            if k_mm[0] > tolerance[0] or k_deg[0] > tolerance[1]:
+                at, mm, deg = float(later[0]), float(k_mm[0]), float(k_deg[0])
         raise UnreachablePose(
-            f"unreachable tool pose at {_where(path, float(t[n]))}: IK residual "
-            f"{res_mm[n]:.3g} mm, {res_deg[n]:.3g} deg after convergence",
-            file=file, key=_key(path, float(t[n])),
-            value=[round(float(x), 6) for x in path.position(t[n:n + 1])[0]],
+            f"unreachable tool pose at {_where(path, at)}: IK residual "
+            f"{mm:.3g} mm, {deg:.3g} deg after convergence",
+            file=file, key=_key(path, at),
+            value=[round(float(x), 6) for x in path.position([at])[0]],
             expected=f"a pose the arm reaches within {tolerance[0]:g} mm, "
                      f"{tolerance[1]:g} deg (move it nearer the base or change its "
                      "orientation)")
@@ -603,9 +614,8 @@ def _tolerance(top) -> tuple[float, float]:
     return float(mm), float(deg)
 
 
-def _times(frames, kind: str) -> np.ndarray:
+def _times(frames, kind: str, keyframe_times) -> np.ndarray:
     from trajgen.bounds import check_duration
-    from trajgen.motion import _keyframe_times
 
     if kind == "bezier":
         for kt in (frames[0], frames[-1]):
@@ -617,7 +627,7 @@ def _times(frames, kind: str) -> np.ndarray:
                 raise kt.error("time", kt.raw("time"), "a Bezier control point between "
                                "the ends has no time (the curve does not pass through it)",
                                "no time, or a kind that passes every keyframe")
-        ends = _keyframe_times([frames[0], frames[-1]])
+        ends = keyframe_times([frames[0], frames[-1]])
         t = np.full(len(frames), np.nan)
         t[0], t[-1] = ends
     else:
@@ -625,15 +635,18 @@ def _times(frames, kind: str) -> np.ndarray:
         if untimed:
             raise untimed[0].missing("time", "a time on every keyframe of a tool-space "
                                      "motion (bezier: on the first and last only)")
-        t = _keyframe_times(frames)
+        t = keyframe_times(frames)
     check_duration(float(t[-1] - t[0]), file=frames[0].file, key="keyframes")
     return t
 
 
-def read_tool_motion(top, path: Path, robot: Robot, scale: float) -> ToolPlan:
+def read_tool_motion(top, path: Path, robot: Robot, scale: float, keyframe_times
+                     ) -> ToolPlan:
     """A tool-space motion file (its top-level :class:`~trajgen.tomlfile.Table`) solved
     for ``robot``: its keys checked (ConfigError naming file, key and value), the path
-    built, IK run and fitted.  scale: rad per unit of the file (rpy and seed)."""
+    built, IK run and fitted.  scale: rad per unit of the file (rpy and seed);
+    keyframe_times: the motion files' reader of keyframe times (keyframe tables ->
+    (K,) s, strictly increasing), so both spaces read times alike."""
     top.unknown_keys(TOOL_MOTION_KEYS)
     kind = top.string("kind", default="catmull_rom", choices=PATH_KINDS)
     blend = top.string("orientation_blend", default="slerp", choices=BLENDS)
@@ -652,7 +665,7 @@ def read_tool_motion(top, path: Path, robot: Robot, scale: float) -> ToolPlan:
         kt.unknown_keys(TOOL_KEYFRAME_KEYS)
         if not kt.has("position"):
             raise kt.missing("position", "[x, y, z] of the tool site, m")
-    times = _times(frames, kind)
+    times = _times(frames, kind, keyframe_times)
     xyz = np.array([_numbers(kt, "position", 3) for kt in frames])
     quats = np.array([_orientation(kt, scale) for kt in frames])
     seed = _numbers(top, "seed", robot.n_joints, scale) if top.has("seed") else None

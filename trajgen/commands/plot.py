@@ -44,12 +44,29 @@ def run(args: argparse.Namespace) -> int:
                               keyframes=_keyframes(gated),
                               title=motion.describe() + (f" ({', '.join(changed)})"
                                                          if changed else ""))
+        if motion.tool is not None:        # the tool path in 3D; the joints beside it
+            out = _tool_plot(gated, args.output, out)
     except OSError as exc:
         raise InputError(f"cannot write the plot ({exc.strerror or exc})",
                          file=args.output, key="--output",
                          expected="a writable path") from None
     print(f"wrote {out}")
     return 0
+
+
+def tool_plot_path(path: Path) -> Path:
+    """Where the joints' figure of a tool-space motion goes, beside the tool figure."""
+    return path.with_name(f"{path.stem}-joints{path.suffix}")
+
+
+def _tool_plot(gated: Gated, output: Path, joints: Path) -> str:
+    """A tool-space motion's plot: the tool figure at ``output``, the joint figure
+    (already written there) moved beside it; both paths, for the message."""
+    from trajgen.plot_tool import plot_tool
+
+    moved = joints.replace(tool_plot_path(output))
+    plot_tool(gated.motion.tool, output, gated.trajectory, title=gated.motion.describe())
+    return f"{output} (tool path) and {moved} (joints)"
 
 
 def _keyframes(gated: Gated) -> tuple:

@@ -150,6 +150,23 @@ def _tool_paths(backend: Backend, robot: Robot, result: StreamResult):
     return commanded, fk(measured)
 
 
+def _tool_plot(gated: Gated, result: StreamResult, plot: Path, title: str) -> Path:
+    """A tool-space motion's run: its tool figure (intended, planned and measured tool
+    path, FK of the measured joints of the motion's ticks) beside the run's plot."""
+    from trajgen.log import MOTION
+    from trajgen.plot_tool import plot_tool
+
+    plan = gated.motion.tool
+    rows = result.log.rows()
+    ticks = (rows["phase"] == MOTION) & np.isfinite(rows["measured"]).all(axis=1)
+    times = rows["scheduled"][ticks]
+    times = times - (times[0] if times.size else 0.0) + gated.trajectory.t0
+    xyz, quat = plan.kinematics.forward(rows["measured"][ticks]) if times.size else (
+        np.empty((0, 3)), np.empty((0, 4)))
+    path = plot.with_name(f"{plot.stem}-tool{plot.suffix}")
+    return plot_tool(plan, path, gated.trajectory, measured=(times, xyz, quat), title=title)
+
+
 def _mtime(path: Path | None) -> int | None:
     try:
         return None if path is None else path.stat().st_mtime_ns
@@ -277,6 +294,8 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                                          move_to_start_s=None if mts is None
                                          else mts.duration + mts.settle_ticks / rate,
                                          title=title))
+            if motion.tool is not None:
+                files["tool_plot"] = str(_tool_plot(gated, result, outputs["plot"], title))
         except OSError as exc:
             result.add_fault(f"writing the plot {outputs['plot']} failed: "
                              f"{exc.strerror or exc}")

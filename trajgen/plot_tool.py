@@ -1,0 +1,124 @@
+"""The figure of a tool-space motion: its tool path in 3D and its deviation over time.
+
+The 3D panel draws the intended tool path (:class:`trajgen.tool.ToolPath`), the planned
+one (forward kinematics of the joint trajectory that will be played) and, for a run, the
+measured one, with every keyframe pose as a small RGB frame (x red, y green, z blue, the
+tool site's axes).  Beside it, the planned (and measured) distance from the intended
+position, mm, and angle from the intended orientation, deg, with the motion's tolerance.
+matplotlib is imported through :mod:`trajgen.plotting` (Agg backend).
+"""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+from trajgen.piecewise import PiecewiseCubic
+from trajgen.plotting import _fit_3d, _pyplot, _save
+from trajgen.tool import ToolPlan, rotation_angle_deg
+
+INTENDED, PLANNED, MEASURED = "intended", "planned (FK of the joint trajectory)", "measured"
+_COLORS = {INTENDED: "0.55", PLANNED: "tab:blue", MEASURED: "tab:orange"}
+
+
+def _rotation_matrices(q: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices of unit quaternions (N, 4) (w, x, y, z)."""
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], axis=1)
+
+
+def _frames(ax, positions: np.ndarray, quaternions: np.ndarray, size: float) -> None:
+    """Keyframe poses as RGB axis frames of length ``size`` m."""
+    for p, r in zip(positions, _rotation_matrices(quaternions)):
+        for axis, color in enumerate("rgb"):
+            end = p + size * r[:, axis]
+            ax.plot(*np.stack([p, end]).T, color=color, lw=1.6)
+    ax.plot([], [], color="k", lw=1.6, label="keyframe pose (x r, y g, z b)")
+
+
+def tool_figure(plan: ToolPlan, trajectory: PiecewiseCubic | None = None, *,
+                measured: tuple | None = None, title: str = ""):
+    """The figure (the caller closes it).  trajectory: the joint trajectory as played
+    (default: the plan's fit); measured: (times (M,) s on the motion's clock, tool
+    positions (M, 3) m[, quaternions (M, 4)]) of a run, or None."""
+    plt = _pyplot()
+    dev = plan.deviation(trajectory)
+    path = plan.path
+    t_path = np.linspace(path.t0, path.t_end, 400)
+    want = path.position(t_path)
+    fig = plt.figure(figsize=(14, 7.5), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.25, 1))
+    ax3 = fig.add_subplot(grid[:, 0], projection="3d")
+    ax3.plot(*want.T, color=_COLORS[INTENDED], lw=4.0, alpha=0.6, label=INTENDED)
+    ax3.plot(*dev.positions.T, color=_COLORS[PLANNED], lw=1.2, label=PLANNED)
+    measured_dev = measured_deg = None
+    if measured is not None and len(measured[0]):
+        mt, mxyz = measured[0], measured[1]
+        ax3.plot(*mxyz.T, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED)
+        inside = (mt >= path.t0) & (mt <= path.t_end)
+        measured_dev = (mt[inside], np.linalg.norm(
+            mxyz[inside] - path.position(mt[inside]), axis=1) * 1e3)
+        if len(measured) > 2:
+            measured_deg = (mt[inside], rotation_angle_deg(
+                measured[2][inside], path.orientation(mt[inside])))
+    pts = np.vstack([want, dev.positions, path.positions] +
+                    ([measured[1]] if measured is not None and len(measured[1]) else []))
+    centre = (pts.max(axis=0) + pts.min(axis=0)) / 2
+    half = max(float(np.max(pts.max(axis=0) - pts.min(axis=0))) / 2, 0.03) * 1.1
+    keys = path.positions
+    key_q = path.quaternions
+    if path.kind != "bezier":
+        _frames(ax3, keys, key_q, 0.25 * half)
+    else:        # a Bezier curve passes through its end poses only; the rest pull it
+        _frames(ax3, keys[[0, -1]], key_q[[0, -1]], 0.25 * half)
+        ax3.plot(*keys.T, color="0.3", lw=0.8, ls=":", marker="o", ms=3,
+                 label="Bezier control polygon")
+    ax3.set_xlim(centre[0] - half, centre[0] + half)
+    ax3.set_ylim(centre[1] - half, centre[1] + half)
+    ax3.set_zlim(centre[2] - half, centre[2] + half)
+    ax3.set_box_aspect((1, 1, 1))
+    for set_label, name in ((ax3.set_xlabel, "x"), (ax3.set_ylabel, "y"),
+                            (ax3.set_zlabel, "z")):
+        set_label(f"{name} (m)", fontsize=8)
+    ax3.tick_params(labelsize=7)
+    ax3.set_title("tool path (equal scale on x, y, z)", fontsize=9)
+    ax3.legend(fontsize=8, loc="upper left")
+
+    mm, deg = plan.tolerance
+    ax_p = fig.add_subplot(grid[0, 1])
+    ax_p.plot(dev.times, dev.position_mm, color=_COLORS[PLANNED], lw=1.2, label=PLANNED)
+    if measured_dev is not None:
+        ax_p.plot(*measured_dev, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED)
+    ax_p.axhline(mm, color="tab:red", ls="--", lw=1.0, label=f"tolerance {mm:g} mm")
+    ax_p.set_ylabel("distance from the intended position (mm)", fontsize=8)
+    ax_p.set_title(f"position deviation: planned max {dev.max_mm:.3g} mm", fontsize=9)
+    ax_o = fig.add_subplot(grid[1, 1], sharex=ax_p)
+    ax_o.plot(dev.times, dev.orientation_deg, color=_COLORS[PLANNED], lw=1.2, label=PLANNED)
+    if measured_deg is not None:
+        ax_o.plot(*measured_deg, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED)
+    ax_o.axhline(deg, color="tab:red", ls="--", lw=1.0, label=f"tolerance {deg:g} deg")
+    ax_o.set_ylabel("angle from the intended orientation (deg)", fontsize=8)
+    ax_o.set_xlabel("time (s)", fontsize=8)
+    ax_o.set_title(f"orientation deviation: planned max {dev.max_deg:.3g} deg", fontsize=9)
+    for ax in (ax_p, ax_o):
+        ax.set_yscale("symlog", linthresh=min(mm, deg) * 1e-2)
+        ax.set_ylim(0, None)
+        ax.grid(True, alpha=0.25)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=8, loc="upper right")
+    if title:
+        fig.suptitle(textwrap.fill(title, 160), fontsize=10)
+    _fit_3d(fig, ax3)
+    return fig
+
+
+def plot_tool(plan: ToolPlan, path: str | Path, trajectory: PiecewiseCubic | None = None,
+              **kwargs) -> Path:
+    """Write :func:`tool_figure` to ``path`` (any format matplotlib writes)."""
+    return _save(tool_figure(plan, trajectory, **kwargs), path)

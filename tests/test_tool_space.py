@@ -482,3 +482,15 @@ def test_check_plot_and_run_plot_of_a_tool_motion(tmp_path, capsys):
                  "--log", str(tmp_path / "run.csv")]) == 0
     files = json.loads(capsys.readouterr().out)["files"]
     assert Path(files["tool_plot"]).stat().st_size > 10_000
+
+
+def test_the_readme_tool_example_checks_clean(tmp_path):
+    readme = (ROOT / "README.md").read_text()
+    pattern = re.search(r"### Keyframing the tool\n.*?```toml\n(.*?)```", readme, re.S).group(1)
+    path = tmp_path / "readme_tool.toml"
+    path.write_text(pattern.replace('"../robots/vx300s.toml"', f'"{ROBOTS / "vx300s.toml"}"'))
+    motion = load_motion(path)
+    gated = pass_gate(motion)
+    assert gated.report.ok and gated.refusal is None, gated.report.table()
+    dev = motion.tool.deviation()
+    assert dev.max_mm <= 0.05 and dev.max_deg <= 0.05       # "about 0.01 mm and 0.01 deg"

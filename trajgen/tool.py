@@ -287,6 +287,8 @@ class ToolKinematics:
         else:
             mujoco.mj_resetData(model, self.data)
         self.q0 = self.data.qpos.copy()
+        #: IK steps taken (QP solves), for benchmarks
+        self.solves = 0
 
     @property
     def initial(self) -> np.ndarray:
@@ -324,10 +326,11 @@ class ToolKinematics:
         full[self.qpos] = seed
         config.update(full)
         task = mink.FrameTask(self.site, "site", position_cost=1.0, orientation_cost=1.0)
-        # A faint pull toward the seed picks one solution where the pose leaves the
-        # joints free or nearly so (forearm roll against wrist rotate with the wrist
-        # straight); it is weak enough (POSTURE_COST^2 against 1) that the pose still
-        # converges to within CONVERGED x the tolerance.
+        # A faint pull toward the starting guess (the seed, then each sample's
+        # extrapolation) keeps the joints where the pose leaves them free or nearly so
+        # (forearm roll against wrist rotate with the wrist straight), so they do not
+        # wander there; it is weak (POSTURE_COST^2 against 1) and pulls toward a guess
+        # within a step of the solution, so the pose still converges.
         posture = mink.PostureTask(model, cost=POSTURE_COST)
         posture.set_target(full)
         tasks = [task, posture]
@@ -345,11 +348,11 @@ class ToolKinematics:
         for n in range(len(times)):
             target = mink.SE3.from_rotation_and_translation(mink.SO3(quat[n]), xyz[n])
             task.set_target(target)
-            if n >= 2:      # start from the previous two solutions' straight line
-                step = (times[n] - times[n - 1]) / (times[n - 1] - times[n - 2])
-                guess = out[n - 1] + step * (out[n - 1] - out[n - 2])
-                full[self.qpos] = np.clip(guess, self.robot.lower, self.robot.upper)
+            if n >= 1:      # start where the previous solutions were heading
+                full[self.qpos] = np.clip(_extrapolate(times, out, n), self.robot.lower,
+                                          self.robot.upper)
                 config.update(full)
+                posture.set_target(full)
             for _ in range(FIRST_ITERATIONS if n == 0 else NEXT_ITERATIONS):
                 err = task.compute_error(config)
                 if (np.linalg.norm(err[:3]) * 1e3 <= stop_mm
@@ -358,6 +361,7 @@ class ToolKinematics:
                 try:
                     v = mink.solve_ik(config, tasks, 1.0, "daqp", damping=1e-3,
                                       limits=[limit], constraints=constraints)
+                    self.solves += 1
                 except mink.NoSolutionFound:
                     break
                 if not np.any(v):
@@ -368,6 +372,19 @@ class ToolKinematics:
             res_deg[n] = math.degrees(np.linalg.norm(err[3:]))
             out[n] = config.q[self.qpos]
         return out, res_mm, res_deg
+
+
+def _extrapolate(times: np.ndarray, solved: np.ndarray, n: int) -> np.ndarray:
+    """A guess for sample n: the polynomial through the last (up to) three solutions
+    ``solved[:n]`` (N, J), evaluated at times[n] (Lagrange weights)."""
+    k = np.arange(max(0, n - 3), n)
+    tk = times[k]
+    diff = tk[:, None] - tk[None, :]
+    np.fill_diagonal(diff, 1.0)
+    near = np.broadcast_to(times[n] - tk, diff.shape).copy()
+    np.fill_diagonal(near, 1.0)
+    weights = np.prod(near / diff, axis=1)
+    return weights @ solved[k]
 
 
 # ---------------------------------------------------------------------------- the plan
@@ -495,7 +512,7 @@ def _dense(t0: float, t1: float, rate_hz: float) -> np.ndarray:
     return t if t[-1] >= t1 - 1e-12 else np.append(t, t1)
 
 
-def sample_times(path: ToolPath, rate_hz: float = IK_RATE_HZ) -> np.ndarray:
+def sample_times(path: ToolPath, rate_hz: float) -> np.ndarray:
     """IK sample times: a uniform grid at ``rate_hz`` (as near as whole steps between
     consecutive keyframes allow) through every keyframe time, so the fit passes through
     every keyframe pose."""
@@ -510,17 +527,18 @@ def sample_times(path: ToolPath, rate_hz: float = IK_RATE_HZ) -> np.ndarray:
 
 def solve_path(robot: Robot, path: ToolPath, *, tolerance: tuple[float, float] = (
         DEFAULT_POSITION_MM, DEFAULT_ORIENTATION_DEG), seed: ArrayLike | None = None,
-        ik_rate_hz: float = IK_RATE_HZ, file: Any = None,
+        ik_rate_hz: float | None = None, file: Any = None,
         kinematics: ToolKinematics | None = None) -> ToolPlan:
     """IK along ``path`` and the monotone joint fit (see the module docstring).
 
     tolerance: (mm, deg) the IK residual and the tool's deviation may reach; seed (J,)
-    rad: where IK starts (default: the robot's initial state).  An unreachable sample is
+    rad: where IK starts (default: the robot's initial state); ik_rate_hz: IK samples per
+    second (default :data:`IK_RATE_HZ`).  An unreachable sample is
     :class:`UnreachablePose` naming the keyframe (or the time) and the residual.
     """
     kin = ToolKinematics(robot, file=file) if kinematics is None else kinematics
     seed = kin.initial if seed is None else np.asarray(seed, dtype=float)
-    t = sample_times(path, ik_rate_hz)
+    t = sample_times(path, IK_RATE_HZ if ik_rate_hz is None else ik_rate_hz)
     q, res_mm, res_deg = kin.solve(t, path.position(t), path.orientation(t), seed,
                                    tolerance)
     bad = np.flatnonzero((res_mm > tolerance[0]) | (res_deg > tolerance[1]))

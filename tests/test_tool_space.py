@@ -119,14 +119,20 @@ def _times(traj, n=997) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ line and circle
-@pytest.mark.parametrize("arm", ["vx300s", "wx250s"])
-def test_line_is_traced_within_the_tolerance(arm, tmp_path):
-    path, a, b = _line(arm, tmp_path)
+def _traced(path: Path):
+    """A tool motion that passes the gate clean, and MuJoCo's FK of its played joint
+    trajectory at random times: (motion, times (N,), positions (N, 3), rotations)."""
     motion = load_motion(path)
     gated = pass_gate(motion)
     assert gated.report.ok and gated.refusal is None, gated.report.table()
     t = _times(motion.trajectory)
-    xyz, mats = _mujoco_fk(motion.robot, motion.trajectory(t))
+    return (motion, t, *_mujoco_fk(motion.robot, motion.trajectory(t)))
+
+
+@pytest.mark.parametrize("arm", ["vx300s", "wx250s"])
+def test_line_is_traced_within_the_tolerance(arm, tmp_path):
+    path, a, b = _line(arm, tmp_path)
+    motion, t, xyz, mats = _traced(path)
     # distance to the segment a-b, from MuJoCo's FK of the played joint trajectory
     d = b - a
     s = np.clip((xyz - a) @ d / (d @ d), 0.0, 1.0)
@@ -144,11 +150,7 @@ def test_line_is_traced_within_the_tolerance(arm, tmp_path):
 @pytest.mark.parametrize("arm", ["vx300s", "wx250s"])
 def test_circle_is_traced_within_the_tolerance(arm, tmp_path):
     path, centre = _circle(arm, tmp_path)
-    motion = load_motion(path)
-    gated = pass_gate(motion)
-    assert gated.report.ok and gated.refusal is None, gated.report.table()
-    t = _times(motion.trajectory)
-    xyz, mats = _mujoco_fk(motion.robot, motion.trajectory(t))
+    motion, t, xyz, mats = _traced(path)
     rel = xyz - centre
     # off the circle: out of its plane (x = centre x), and off its radius in the plane
     radial = np.hypot(rel[:, 1], rel[:, 2]) - CIRCLE_R
@@ -494,3 +496,19 @@ def test_the_readme_tool_example_checks_clean(tmp_path):
     assert gated.report.ok and gated.refusal is None, gated.report.table()
     dev = motion.tool.deviation()
     assert dev.max_mm <= 0.05 and dev.max_deg <= 0.05       # "about 0.01 mm and 0.01 deg"
+
+
+def test_a_retimed_tool_motion_follows_the_same_path_knot_for_knot(tmp_path):
+    path, a, b = _line("vx300s", tmp_path)
+    path.write_text(path.read_text().replace("time = 3.0", "time = 0.6"))   # too fast
+    motion = load_motion(path)
+    assert pass_gate(motion).report.hard
+    gated = pass_gate(motion, Policy(retime=True))
+    assert gated.refusal is None and gated.report.ok, gated.report.table()
+    traj = gated.trajectory
+    assert traj.duration > 0.6 and traj.times.size == motion.trajectory.times.size
+    # the retimed knots put the tool where the intended path is at the loaded knots
+    xyz, _ = _mujoco_fk(motion.robot, traj(traj.times))
+    want = motion.tool.path.position(motion.trajectory.times)
+    assert np.linalg.norm(xyz - want, axis=1).max() * 1e3 <= TOL_MM
+    assert motion.tool.deviation(traj).max_mm <= TOL_MM

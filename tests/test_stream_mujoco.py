@@ -114,7 +114,10 @@ def test_example_motion_tracks_within_the_servo_bound(path, gain):
     """Factory Position P Gain (800) and a 4x stiffer loop: the bound scales with 1 / kp."""
     motion = load_motion(path)
     robot, traj = motion.robot, motion.trajectory
-    arm = MujocoBackend(robot, rate_hz=RATE, clock="lockstep", position_p_gain=gain)
+    # at its first pose: the joint examples start at the initial keyframe, the tool-space
+    # ones wherever their first tool pose puts the arm
+    arm = MujocoBackend(robot, rate_hz=RATE, clock="lockstep", position_p_gain=gain,
+                        initial=traj(traj.t0))
     with arm:
         result = Streamer(arm, robot).run(traj, _report(motion))
     assert result.stopped == "done" and result.move_to_start is None

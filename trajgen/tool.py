@@ -261,7 +261,7 @@ class ToolKinematics:
     state (the MJCF keyframe the MuJoCo backend starts from); ``qpos`` / ``dof`` index
     the robot's joints in qpos / qvel."""
 
-    def __init__(self, robot: Robot, *, file: Any = None):
+    def __init__(self, robot: Robot):
         import mujoco
 
         from trajgen.backends.mujoco.model import robot_model, site_names
@@ -319,8 +319,10 @@ class ToolKinematics:
         after convergence: the residual below CONVERGED x ``tolerance`` (mm, deg), or the
         iterations spent."""
         import mink
+        import mujoco
 
         model = self.model
+        reached = np.empty(4)
         config = mink.Configuration(model)
         full = self.q0.copy()
         full[self.qpos] = seed
@@ -367,9 +369,12 @@ class ToolKinematics:
                 if not np.any(v):
                     break
                 config.integrate_inplace(v, 1.0)
-            err = task.compute_error(config)
-            res_mm[n] = np.linalg.norm(err[:3]) * 1e3
-            res_deg[n] = math.degrees(np.linalg.norm(err[3:]))
+            # the residual as the tool's distance and angle from the target (the task's
+            # error is a twist, whose translation part is not the distance)
+            data = config.data
+            mujoco.mju_mat2Quat(reached, data.site_xmat[self.site_id])
+            res_mm[n] = np.linalg.norm(data.site_xpos[self.site_id] - xyz[n]) * 1e3
+            res_deg[n] = rotation_angle_deg(reached, quat[n])
             out[n] = config.q[self.qpos]
         return out, res_mm, res_deg
 
@@ -457,12 +462,13 @@ class ToolPlan:
         tolerance (kind ``tool_deviation``)."""
         J = report.n_joints
         names = tuple(report.joint_names or [str(j) for j in range(J)])
-        cols = {k: [v] for k, v in report._cols.items()}
+        names_of = ("kind", "joint", "segment", "time", "value", "bound", "excess")
+        cols = {k: [report.column(k)] for k in names_of}
         bracket = self.path.bracket_report(bracket_tolerance)
         if bracket is not None and len(bracket):
-            b = bracket._cols
             for k in cols:
-                cols[k].append(b[k] + J if k == "joint" else b[k])
+                b = bracket.column(k)
+                cols[k].append(b + J if k == "joint" else b)
         dev = self.deviation(trajectory)
         code = VIOLATION_KINDS.index("tool_deviation")
         for row, values, bound in ((3, dev.position_mm, self.tolerance[0]),
@@ -536,7 +542,7 @@ def solve_path(robot: Robot, path: ToolPath, *, tolerance: tuple[float, float] =
     second (default :data:`IK_RATE_HZ`).  An unreachable sample is
     :class:`UnreachablePose` naming the keyframe (or the time) and the residual.
     """
-    kin = ToolKinematics(robot, file=file) if kinematics is None else kinematics
+    kin = ToolKinematics(robot) if kinematics is None else kinematics
     seed = kin.initial if seed is None else np.asarray(seed, dtype=float)
     t = sample_times(path, IK_RATE_HZ if ik_rate_hz is None else ik_rate_hz)
     q, res_mm, res_deg = kin.solve(t, path.position(t), path.orientation(t), seed,
@@ -701,7 +707,7 @@ def read_tool_motion(top, path: Path, robot: Robot, scale: float, keyframe_times
         raise ConfigError(exc.problem, file=path, key="keyframes", value=exc.value,
                           expected=exc.expected) from None
     try:
-        kin = ToolKinematics(robot, file=path)
+        kin = ToolKinematics(robot)
     except BackendError as exc:
         raise ConfigError(exc.problem, file=exc.file, key=exc.key, value=exc.value,
                           expected=exc.expected) from None

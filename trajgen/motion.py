@@ -16,6 +16,9 @@ A motion file names its robot config (:mod:`trajgen.robot`) and lists keyframes:
     # positions = { shoulder = -0.4 }  # joints not named keep their previous value
     velocities = [...]                 # optional; required for kind = "hermite"
 
+``space = "tool"`` makes the keyframes poses of the robot's tool site instead (position,
+orientation or rpy): :mod:`trajgen.tool` reads such a file and turns it into joint motion.
+
 A joint a keyframe does not name keeps its value, and so does one given the same value
 twice: it is *held* between the two keyframes.  Plain Catmull-Rom gives a held keyframe
 the slope of its other neighbour, so the joint swings past the held value and back
@@ -99,8 +102,8 @@ class Motion:
 
 #: what a motion file's keyframes give: joint positions, or the pose of the tool
 SPACES = ("joint", "tool")
-_MOTION_KEYS = {"robot", "space", "kind", "ends", "tension", "held_joints", "units", "playback",
-                "cycles", "keyframes", "description", "hold", "speed"}
+_MOTION_KEYS = {"robot", "space", "kind", "ends", "tension", "held_joints", "units",
+                "playback", "cycles", "keyframes", "description", "hold", "speed"}
 HELD_JOINTS = ("still", "swing")
 _KEYFRAME_KEYS = {"time", "positions", "velocities"}
 #: closest two keyframe times may be, s: a shorter step makes slopes that overflow, and
@@ -176,7 +179,7 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
     elif not isinstance(robot, Robot):
         robot = load_robot(robot)
     if space == "tool":
-        return _tool_motion(top, path, robot, units)
+        return _tool_motion(top, path, robot, units, speed)
     kind = top.string("kind", default="catmull_rom", choices=list(SPLINE_KINDS))
     ends = top.string("ends", default="clamped", choices=list(ENDS))
     tension = float(top.number("tension", default=0.0))
@@ -263,11 +266,16 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
                   units=units, held_joints=held)
 
 
-def _tool_motion(top: Table, path: Path, robot: Robot, units: str | None) -> Motion:
+def _tool_motion(top: Table, path: Path, robot: Robot, units: str | None,
+                 speed: float | None) -> Motion:
     """A tool-space motion (see :mod:`trajgen.tool`): its joint trajectory is the fit of
     the IK solutions, and its knots are the motion's keyframes."""
     from trajgen.tool import read_tool_motion
 
+    if speed is not None:          # the argument's error, not the file's (file=None)
+        raise ConfigError("a speed factor only times keyframes without times", key="speed",
+                          value=speed, expected="no speed with a tool-space motion (its "
+                                                "keyframes have times)")
     if units is None:
         units = top.string("units", default="rad", choices=list(UNITS))
     elif units not in UNITS:

@@ -53,7 +53,7 @@ def main() -> int:
     print(f"{'motion':<22}{'s':>6}{'IK':>6}{'cpu s':>8}{'(wall)':>8}{'x real time':>13}"
           f"{'dev mm':>9}{'dev deg':>9} | {'per-tick IK':>12}{'cpu s':>8}{'x real time':>13}"
           f"{'dev mm':>9}  ours vs per-tick")
-    worst = float("inf")
+    worst = worst_wall = float("inf")
     failed = []
     for path in MOTIONS:
         secs, wall, motion, gated = best(path, args.repeat)
@@ -70,13 +70,14 @@ def main() -> int:
             tool.IK_RATE_HZ = saved
         peer_dev = peer.tool.deviation()
         worst = min(worst, duration / secs)
+        worst_wall = min(worst_wall, duration / wall)
         print(f"{path.stem:<22}{duration:>6.1f}{motion.tool.sample_times.size:>6}"
               f"{secs:>8.3f}{wall:>8.3f}{duration / secs:>12.1f}x{dev.max_mm:>9.4f}"
               f"{dev.max_deg:>9.4f} | {peer.tool.sample_times.size:>12}{peer_secs:>8.3f}"
               f"{duration / peer_secs:>12.1f}x{peer_dev.max_mm:>9.4f}"
               f"  {peer_secs / secs:>5.2f}x faster")
-    print(f"worst: {worst:.1f}x real time (target >= 20x): "
-          f"{'met' if worst >= 20 else 'NOT met'}")
+    print(f"worst: {worst:.1f}x real time on CPU time (target >= 20x): "
+          f"{'met' if worst >= 20 else 'NOT met'}; {worst_wall:.1f}x on wall time")
     for line in failed:
         print(f"refused: {line}")
     return 0 if worst >= 20 and not failed else 1

@@ -17,6 +17,9 @@ A motion file names its robot config (:mod:`trajgen.robot`) and lists keyframes:
     # positions = { shoulder = -0.4 }  # joints not named keep their previous value
     velocities = [...]                 # optional; required for kind = "hermite"
 
+``space = "tool"`` makes the keyframes poses of the robot's tool site instead (position,
+orientation or rpy): :mod:`trajgen.tool` reads such a file and turns it into joint motion.
+
 A joint a keyframe does not name keeps its value, and so does one given the same value
 twice: it is *held* between the two keyframes.  Plain Catmull-Rom gives a held keyframe
 the slope of its other neighbour, so the joint swings past the held value and back
@@ -77,6 +80,8 @@ class Motion:
     speed: float | None = None
     units: str = "rad"
     held_joints: str = "still"
+    #: a tool-space motion's :class:`trajgen.tool.ToolPlan` (None in joint space)
+    tool: object | None = None
 
     @property
     def timed(self) -> bool:
@@ -86,6 +91,9 @@ class Motion:
     def describe(self) -> str:
         """One line: file, robot, kind, keyframes, knots, joints, duration."""
         traj = self.trajectory
+        if self.tool is not None:
+            return (f"{self.path}: robot {self.robot.name}, {self.tool.describe()}, "
+                    f"{traj.n_joints} joints, {traj.duration:.3f} s")
         knots = traj.times.size
         extra = f" ({knots} knots)" if knots != self.times.size else ""
         return (f"{self.path}: robot {self.robot.name}, {self.kind} (ends {self.ends}), "
@@ -93,8 +101,10 @@ class Motion:
                 f"{traj.duration:.3f} s")
 
 
-_MOTION_KEYS = {"robot", "kind", "ends", "tension", "held_joints", "units", "playback",
-                "cycles", "keyframes", "description", "hold", "speed"}
+#: what a motion file's keyframes give: joint positions, or the pose of the tool
+SPACES = ("joint", "tool")
+_MOTION_KEYS = {"robot", "space", "kind", "ends", "tension", "held_joints", "units",
+                "playback", "cycles", "keyframes", "description", "hold", "speed"}
 HELD_JOINTS = ("still", "swing")
 _KEYFRAME_KEYS = {"time", "positions", "velocities"}
 #: closest two keyframe times may be, s: a shorter step makes slopes that overflow, and
@@ -161,12 +171,16 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
     """
     path = Path(path)
     top = Table(read_toml(path), path)
-    top.unknown_keys(_MOTION_KEYS)
+    space = top.string("space", default="joint", choices=SPACES)
+    if space == "joint":
+        top.unknown_keys(_MOTION_KEYS)
     top.string("description", default="")      # free text for people, but text
     if robot is None:
         robot = load_robot(_robot_path(top, path))
     elif not isinstance(robot, Robot):
         robot = load_robot(robot)
+    if space == "tool":
+        return _tool_motion(top, path, robot, units, speed)
     kind = top.string("kind", default="catmull_rom", choices=list(SPLINE_KINDS))
     ends = top.string("ends", default="clamped", choices=list(ENDS))
     tension = float(top.number("tension", default=0.0))
@@ -251,6 +265,27 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
                           expected=exc.expected) from None
     return Motion(path, robot, kind, ends, tension, playback, cycles, t, pos, vel, traj,
                   units=units, held_joints=held)
+
+
+def _tool_motion(top: Table, path: Path, robot: Robot, units: str | None,
+                 speed: float | None) -> Motion:
+    """A tool-space motion (see :mod:`trajgen.tool`): its joint trajectory is the fit of
+    the IK solutions, and its knots are the motion's keyframes."""
+    from trajgen.tool import read_tool_motion
+
+    if speed is not None:          # the argument's error, not the file's (file=None)
+        raise ConfigError("a speed factor only times keyframes without times", key="speed",
+                          value=speed, expected="no speed with a tool-space motion (its "
+                                                "keyframes have times)")
+    if units is None:
+        units = top.string("units", default="rad", choices=list(UNITS))
+    elif units not in UNITS:
+        raise ConfigError("unknown unit", key="units", value=units,
+                          expected=f"one of {list(UNITS)}")
+    plan = read_tool_motion(top, path, robot, UNITS[units], _keyframe_times)
+    traj = plan.trajectory
+    return Motion(path, robot, traj.kind, "clamped", 0.0, "once", 1, traj.times,
+                  traj.positions, None, traj, units=units, tool=plan)
 
 
 def _keyframe_times(frames: list[Table]) -> np.ndarray:

@@ -218,4 +218,4 @@ def test_a_jerk_limit_and_a_jump_bound_reach_the_check_command(tmp_path, capsys)
     assert main(["run", str(MOTIONS / "wave_hello.toml"), "--robot", str(path),
                  "--backend", "mujoco", "--clock", "lockstep"]) == 1
     err = capsys.readouterr().err
-    assert "acceleration_jump" in err and "kind = 'c2'" in err
+    assert "acceleration_jump" in err and "no times and kind = 'hermite'" in err

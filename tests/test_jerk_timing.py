@@ -265,13 +265,38 @@ def test_untimed_hermite_on_a_robot_with_jerk_limits_is_jerk_limited(tmp_path, c
     assert json.loads(capsys.readouterr().out)["ok"] is True
 
 
-def test_some_joints_without_max_jerk_is_a_config_error(tmp_path, capsys):
+def test_a_joint_without_max_jerk_gets_the_default_jerk_per_second(tmp_path, capsys):
+    """On a robot that limits jerk on some joints, the planner bounds the others by
+    DEFAULT_JERK_PER_S x their acceleration limit: every joint is an S-curve, C2."""
+    from trajgen.robot import DEFAULT_JERK_PER_S
+
     robot = robot_with_jerk(tmp_path, jerk_for={0, 1, 2, 4, 5})
     path = motion_file(tmp_path, robot)
-    assert main(["check", str(path)]) == 2
-    err = capsys.readouterr().err
-    assert "joints[3].max_jerk" in err and "forearm_roll" in err
-    assert len(err.strip().splitlines()) == 1
+    motion = load_motion(path)
+    r = motion.robot
+    assert np.isinf(r.max_jerk[3])
+    assert r.planning_jerk[3] == DEFAULT_JERK_PER_S * r.max_acceleration[3]
+    assert motion.trajectory.kind == "jerk_limited"
+    rep = check_trajectory(motion.trajectory, r.lower, r.upper, r.max_velocity,
+                           r.max_acceleration, max_jerk=r.planning_jerk,
+                           max_acceleration_jump=0.0, from_rest=True)
+    assert rep.ok, rep.table()
+    assert main(["check", str(path)]) == 0
+
+
+def test_a_jump_bound_alone_makes_the_plan_an_s_curve(tmp_path):
+    """max_acceleration_jump without max_jerk: the acceleration-only plan would jump by
+    up to 2 amax at its switches; the S-curve at the default jerk does not jump."""
+    text = ROBOT.read_text().replace(
+        'mjcf = "../../sim/models/wx250s.xml"',
+        f'mjcf = "{(ROOT / "sim" / "models" / "wx250s.xml").as_posix()}"')
+    text = re.sub(r"(max_acceleration = [0-9.]+[^\n]*\n)", r"\1max_acceleration_jump = 0.0\n",
+                  text)
+    robot = tmp_path / "jump_only.toml"
+    robot.write_text(text)
+    motion = load_motion(motion_file(tmp_path, robot))
+    assert motion.robot.max_jerk is None and motion.trajectory.kind == "jerk_limited"
+    assert not trajgen.check_robot(motion.trajectory, motion.robot, from_rest=True).hard
 
 
 def test_catmull_rom_on_a_jerk_robot_is_checked_for_jerk(tmp_path, capsys):
@@ -312,3 +337,17 @@ def test_stiff_jerk_limits_keep_the_acceleration_continuous():
         rep = check_trajectory(result.trajectory, None, None, vmax, amax, max_jerk=jmax,
                                max_acceleration_jump=0.0, from_rest=True)
         assert rep.ok, rep.table()
+
+
+def test_limits_too_far_apart_to_stay_continuous_are_refused_not_planned():
+    """At vmax 1e-3 against amax 1e9 and jmax 1e12 (each inside the config ranges) the
+    pulses last nanoseconds at knot times of hours: float64 cannot keep the velocity
+    continuous there, so the planner refuses rather than return a plan its own checker
+    would refuse; limits of physical size plan clean."""
+    p = np.random.default_rng(5).uniform(-1, 1, (6, 3))
+    with pytest.raises(InputError) as info:
+        plan_times(p, 1e-3, 1e9, max_jerk=1e12, kind="hermite")
+    assert info.value.key == "max_jerk" and "float64" in str(info.value)
+    traj = plan_times(p, 2.0, 5.0, max_jerk=5e4, kind="hermite")
+    assert check_trajectory(traj, None, None, 2.0, 5.0, max_jerk=5e4,
+                            max_acceleration_jump=0.0, from_rest=True).ok

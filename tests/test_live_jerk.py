@@ -318,3 +318,18 @@ def test_sent_jerk_is_the_stitched_timelines_exact_maxima(robot, jerk_limited):
         assert max(jump.values()) < 1e-6 and max(jerk.values()) > 0
     else:
         assert max(jerk.values()) < 1e-9 and max(jump.values()) > 0.5
+
+
+def test_a_stiff_jerk_brake_from_rounding_residue_has_no_acceleration_jump():
+    """At jmax = 1000 amax, the brake from a state at rest up to float residue (what a
+    finished plan leaves) has switch times 1e-10 s apart: merging them at a fixed 1e-12 s
+    cost an acceleration jump of jmax x 1e-12, above the checker's slack (a stop was
+    refused); only switch times a few ulps apart are merged now."""
+    amax = np.array([8.0, 10.0])
+    jmax = 1000 * amax
+    st = State(np.zeros(2), np.array([-9.947598300641403e-17, -1.2347761702002914e-16]),
+               np.array([-7.105427357601002e-15, -8.881784197001252e-15]))
+    brake = plan_jerk_brake(st, amax, jmax)
+    rep = check_trajectory(brake, None, None, None, None, brackets=False, max_jerk=jmax,
+                           max_acceleration_jump=0.0)
+    assert rep.ok, rep.table()

@@ -222,9 +222,9 @@ def _advice(kinds: set[str]) -> str:
     if kinds & {"velocity", "acceleration", "jerk"}:
         out.append("space the keyframes further apart")
     if "acceleration_jump" in kinds:
-        out.append("use kind = 'c2' (continuous acceleration through the keyframes) or "
-                   "untimed waypoints with kind = 'hermite', which plans jerk-limited "
-                   "motion on a robot with max_jerk")
+        out.append("give the keyframes no times and kind = 'hermite': on this robot they are "
+                   "planned as S-curves, with no acceleration jump anywhere (kind = 'c2' "
+                   "removes the jumps at inner keyframes, not where it starts and stops)")
     return "; ".join(out)
 
 

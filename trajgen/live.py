@@ -68,8 +68,6 @@ DEFAULT_FOLLOW_DELAY_S = 0.1
 DEFAULT_FOLLOW_GAP_S = 0.15
 #: Times (s) closer than this in one plan are one knot.
 _KNOT_MERGE_S = 1e-9
-#: The same for jerk-limited plans, whose acceleration must stay continuous.
-_JERK_KNOT_MERGE_S = 1e-12
 #: How often a change that missed its switch tick is replanned before it is refused.
 _MAX_REPLANS = 8
 #: Follow: tries of a later arrival (each h times _FOLLOW_GROWTH) before braking to the
@@ -365,11 +363,11 @@ def plan_brake(state, max_acceleration: ArrayLike, *, joint_names=None) -> Piece
 
 # ---------------------------------------------------------------------------- jerk-limited
 def _jerk_limits(robot) -> np.ndarray | None:
-    """(J,) jerk limits where every joint gives max_jerk, else None (acceleration-only)."""
-    jerk = getattr(robot, "max_jerk", None)
-    if jerk is None or not np.isfinite(jerk).all():
-        return None
-    return np.asarray(jerk, dtype=float)
+    """(J,) jerk limits of every change (:attr:`trajgen.robot.Robot.planning_jerk`: where
+    the robot bounds jerk or acceleration jumps on any joint), else None
+    (acceleration-only)."""
+    jerk = getattr(robot, "planning_jerk", None)
+    return None if jerk is None else np.asarray(jerk, dtype=float)
 
 
 def _ramp_pieces(a0: float, jmax: float) -> list:
@@ -411,10 +409,11 @@ def _jerk_pieces_to_cubic(p0, v0, a0, profiles, T, joint_names=None, kind="stop"
     knots are the union of every joint's switch times."""
     J = len(profiles)
     ends = [np.cumsum([h for h, _ in pr]) if pr else np.zeros(0) for pr in profiles]
-    # merged only when closer than rounding: a merged piece of jerk j costs an
-    # acceleration jump of j times its length at the next knot
+    # merged only when a few ulps apart (as scurve.to_cubic): a merged piece of jerk j
+    # costs an acceleration jump of j times its length at the next knot, which a fixed
+    # merge distance makes visible once j is large (1e-12 s at 1e4 rad/s^3: 1e-8 rad/s^2)
     t = _merged_knots(np.concatenate([e for e in ends] + [np.zeros(0)]), T,
-                      _JERK_KNOT_MERGE_S)
+                      8.0 * float(np.spacing(max(float(T), 1.0))))
     mids = 0.5 * (t[:-1] + t[1:])
     c = np.zeros((t.size - 1, 4, J))
     for j, pr in enumerate(profiles):

@@ -380,7 +380,10 @@ class LiveStreamer:
             stopped = "signal"
         result = self.checks._result(stopped, self.fault, stats, self.log, None,
                                      signal=self.signal, goal_error=self.goal_error)
-        result.jerk, result.acceleration_jump = self.trajectory.sent_jerk()
+        # None where the trajectory does not know its pieces (a scripted stand-in)
+        sent_jerk = getattr(self.trajectory, "sent_jerk", None)
+        if sent_jerk is not None:
+            result.jerk, result.acceleration_jump = sent_jerk()
         try:
             stop = self.backend.stop()
             if stop.status == Status.FAULT:

@@ -403,17 +403,10 @@ def _untimed(top, path, robot, kind, ends, tension, playback, cycles, pos, vel, 
 
 
 def _plan_jerk(robot: Robot) -> np.ndarray | None:
-    """The robot's jerk limits (J,) for the Hermite planner: None where no joint gives
-    max_jerk; a ConfigError (the robot config's) naming a joint without one where only
-    some do (a jerk-limited plan bounds every joint)."""
-    jerk = robot.max_jerk
-    if jerk is None or np.isfinite(jerk).all():
-        return jerk
-    i = int(np.flatnonzero(~np.isfinite(jerk))[0])
-    raise ConfigError(f"joint {robot.joint_names[i]!r} has no max_jerk, but other joints "
-                      "do: untimed keyframes are planned jerk-limited on every joint or "
-                      "none", file=robot.path, key=f"joints[{i}].max_jerk", value=None,
-                      expected="max_jerk (rad/s^3) on every joint, or on none")
+    """The jerk limits (J,) of the Hermite planner: the robot's planning jerk (its
+    max_jerk, a default for joints without one) where it bounds jerk or acceleration jumps
+    on any joint, else None (acceleration-limited)."""
+    return robot.planning_jerk
 
 
 def _loop_durations(top: Table, t, pos):

@@ -95,6 +95,10 @@ SERVO_MODES = ("position", "extended_position", "current_position")
 #: Goal currents a current-based position servo may have (mA); a model's own Current
 #: Limit is the Dynamixel backend's to check.
 GOAL_CURRENT_RANGE = (0.0, 10_000.0)
+#: 1/s: the jerk limit (rad/s^3) trajgen's own S-curves give a joint without ``max_jerk``,
+#: per rad/s^2 of its ``max_acceleration``, on a robot that bounds jerk or acceleration
+#: jumps on some joint (its acceleration then ramps from zero to the limit in 0.1 s).
+DEFAULT_JERK_PER_S = 10.0
 #: The name of the one bus of a config with ``[bus]`` (or no bus table at all)
 DEFAULT_BUS = "bus"
 #: What a bus name may contain: it appears in ``--port NAME=PATH`` and ``NAME PATH`` lines
@@ -231,6 +235,19 @@ class Robot:
     def max_jerk(self) -> np.ndarray | None:
         """(J,) rad/s^3, inf for a joint without a jerk limit; None when no joint has one."""
         return _optional_limits([j.max_jerk for j in self.joints])
+
+    @property
+    def planning_jerk(self) -> np.ndarray | None:
+        """(J,) rad/s^3 for the motion trajgen plans itself (untimed Hermite waypoints, the
+        move-to-start, live changes): each joint's max_jerk, else DEFAULT_JERK_PER_S x its
+        max_acceleration, when any joint gives max_jerk or max_acceleration_jump: then
+        those plans are S-curves, continuous in acceleration.  None otherwise: they are
+        acceleration-limited, as without these keys."""
+        jerk, jump = self.max_jerk, self.max_acceleration_jump
+        if jerk is None and jump is None:
+            return None
+        default = DEFAULT_JERK_PER_S * self.max_acceleration
+        return default if jerk is None else np.where(np.isfinite(jerk), jerk, default)
 
     @property
     def max_acceleration_jump(self) -> np.ndarray | None:

@@ -71,13 +71,13 @@ import numpy as np
 
 from trajgen.backends.base import Backend, Status
 from trajgen.bounds import check_duration, check_tick_count, tick_count
-from trajgen.check import LIMIT_SLACK, CheckReport, knot_accelerations
+from trajgen.check import LIMIT_SLACK, CheckReport, check_trajectory, knot_accelerations
 from trajgen.errors import CheckFailed, InputError
 from trajgen.log import FAULT, LATE, MOTION, MOVE_TO_START, SETTLE, SKIPPED, TickLog
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import Robot, check_goal_time, check_tolerance
 from trajgen.splines import hermite
-from trajgen.timing import rest_to_rest_duration
+from trajgen.timing import plan_times, rest_to_rest_duration, stretch
 
 #: the acceleration guard's margins: relative to max_acceleration / rate^2, and in rad
 ACCELERATION_MARGIN = 1e-9
@@ -351,6 +351,11 @@ class Streamer:
         self.joint_names = list(robot.joint_names)
         self.lower, self.upper = robot.lower, robot.upper
         self.max_velocity, self.max_acceleration = robot.max_velocity, robot.max_acceleration
+        #: (J,) or None: the robot's jerk limits and acceleration-jump bounds, and the jerk
+        #: of the S-curve move-to-start where it has either (Robot.planning_jerk)
+        self.max_jerk = getattr(robot, "max_jerk", None)
+        self.max_acceleration_jump = getattr(robot, "max_acceleration_jump", None)
+        self.planning_jerk = getattr(robot, "planning_jerk", None)
         if list(backend.joint_names) != self.joint_names:
             raise InputError(f"backend joints {list(backend.joint_names)} differ from the "
                              f"robot's {self.joint_names}")
@@ -502,14 +507,46 @@ class Streamer:
 
     def plan_move_to_start(self, measured: np.ndarray,
                            goal: np.ndarray) -> tuple[PiecewiseCubic, float]:
-        """Rest-to-rest cubic from ``measured`` to ``goal`` (J,) within move_speed x limits,
-        its duration rounded up to whole ticks (at least 2): (trajectory, duration s)."""
-        t = float(rest_to_rest_duration(goal - measured, self.move_speed * self.max_velocity,
-                                        self.move_speed * self.max_acceleration))
+        """Rest-to-rest move from ``measured`` to ``goal`` (J,) within move_speed x limits,
+        its duration rounded up to whole ticks (at least 2): (trajectory, duration s).
+
+        A cubic; on a robot that bounds jerk or acceleration jumps (its
+        :attr:`~trajgen.robot.Robot.planning_jerk`) the jerk-limited S-curve instead,
+        within move_speed^3 x those jerk limits and continuous in acceleration, stretched
+        uniformly to the whole ticks."""
+        s = self.move_speed
+        jerk = self.planning_jerk
+        moves = goal != measured
+        if jerk is not None and moves.any():
+            plan = plan_times(np.vstack([measured, goal]), s * self.max_velocity,
+                              s * s * self.max_acceleration, kind="hermite",
+                              max_jerk=s * s * s * jerk, joint_names=self.joint_names)
+            t = float(plan.duration)
+            duration = max(2, math.ceil(t * self.rate_hz - 1e-9)) / self.rate_hz
+            traj = stretch(plan, duration / t) if duration > t else plan
+            return traj, float(traj.duration)
+        t = float(rest_to_rest_duration(goal - measured, s * self.max_velocity,
+                                        s * self.max_acceleration))
         duration = max(2, math.ceil(t * self.rate_hz - 1e-9)) / self.rate_hz
         zeros = np.zeros((2, len(goal)))
         traj = hermite([0.0, duration], np.vstack([measured, goal]), zeros)
         return traj, duration
+
+    def _move_to_start_breach(self, traj: PiecewiseCubic) -> str | None:
+        """The exact check of a planned move-to-start against the robot's limits, its jerk
+        limits and acceleration-jump bounds included (a start far off the joint limits
+        cannot be planned within them): the first hard violation, or None."""
+        report = check_trajectory(traj, self.lower, self.upper, self.max_velocity,
+                                  self.max_acceleration, brackets=False, from_rest=True,
+                                  max_jerk=self.max_jerk,
+                                  max_acceleration_jump=self.max_acceleration_jump)
+        hard = report.hard
+        if not hard:
+            return None
+        v = hard[0]
+        name = v.joint_name or self.joint_names[v.joint]
+        return (f"move-to-start: {v.kind} {v.value:.6g} beyond {v.bound:.6g} at {name} "
+                f"(t = {v.time:.4g} s of the move); nothing was sent")
 
     # -- the run ------------------------------------------------------------------------
     def run(self, traj: PiecewiseCubic, report: CheckReport | None,
@@ -570,6 +607,7 @@ class Streamer:
                              "step) and move-to-start was refused")
             else:
                 mts_traj, duration = self.plan_move_to_start(start, q[0])
+                fault = self._move_to_start_breach(mts_traj)
                 spans[0] = mts_traj
                 n_mts = int(round(duration * rate))
                 qm, vm = _sample(mts_traj, np.arange(n_mts) / rate)

@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike
 
 import trajgen.scurve as scurve
 from trajgen.bounds import MAX_DURATION_S
-from trajgen.check import limit_stretch
+from trajgen.check import check_trajectory, limit_stretch
 from trajgen.errors import InputError
 from trajgen.validate import choice, describe, flag, names, real_array, real_number
 from trajgen.piecewise import PiecewiseCubic, as_trajectory
@@ -263,7 +263,28 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     if proven is not traj:                       # a rounding stretch: follow it exactly
         f = proven.duration / traj.duration
         times, vel, traj = times * f, vel / f, proven
+    if j_lim is not None:
+        _prove_continuous(traj, max_velocity, max_acceleration, max_jerk)
     return TimingPlan(times, vel, traj)
+
+
+def _prove_continuous(traj: PiecewiseCubic, max_velocity, max_acceleration,
+                      max_jerk) -> None:
+    """A jerk-limited plan is continuous in velocity and acceleration, by the exact
+    checker; at limits of wildly different scale (pulses of nanoseconds at knot times of
+    hours) float64 cannot keep it so, and that is bad input, not a plan."""
+    report = check_trajectory(traj, brackets=False, from_rest=True,
+                              max_acceleration_jump=0.0)
+    if report.hard:
+        v = report.hard[0]
+        size = abs(v.value - v.bound) if v.kind == "velocity_jump" else v.value
+        raise InputError(f"limits too far apart in scale to plan continuously in float64 "
+                         f"({v.kind} {size:.3g} at t = {v.time:.6g} s)", key="max_jerk",
+                         value=describe(max_jerk),
+                         expected="jerk, acceleration and velocity limits of physical size "
+                                  f"against each other (max_acceleration "
+                                  f"{describe(max_acceleration)}, max_velocity "
+                                  f"{describe(max_velocity)})")
 
 
 def prove_within_limits(traj: PiecewiseCubic, vmax: np.ndarray, amax: np.ndarray,

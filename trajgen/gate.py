@@ -230,9 +230,9 @@ def _advice(kinds: set[str]) -> str:
         out.append("add keyframes where the tool path bends, or raise the motion's "
                    "tolerance")
     if "acceleration_jump" in kinds:
-        out.append("use kind = 'c2' (continuous acceleration through the keyframes) or "
-                   "untimed waypoints with kind = 'hermite', which plans jerk-limited "
-                   "motion on a robot with max_jerk")
+        out.append("give the keyframes no times and kind = 'hermite': on this robot they are "
+                   "planned as S-curves, with no acceleration jump anywhere (kind = 'c2' "
+                   "removes the jumps at inner keyframes, not where it starts and stops)")
     return "; ".join(out)
 
 

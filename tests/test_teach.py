@@ -503,3 +503,47 @@ def test_realtime_teaching_takes_key_presses_from_a_pipe(tmp_path):
     np.testing.assert_allclose(np.diff(motion.times), [0.9, 1.0], atol=0.1)
     np.testing.assert_allclose(motion.positions[0], 0.0, atol=RAD_PER_TICK)   # at rest
     assert np.abs(motion.positions[2] - motion.positions[0]).max() > 0.2      # it moved
+
+
+@pytest.mark.parametrize("goal_current, compliant", [(300, True), (1700, False)])
+def test_release_keeps_only_a_low_current_hold(tmp_path, goal_current, compliant):
+    """A current-based joint is held compliantly while taught only at a low Goal Current
+    (at most a quarter of its Current Limit, 1750 mA on the XL330): at 1700 mA it would
+    hold stiff against the hand, so release turns its torque off like the others."""
+    text = (ROOT / "configs" / "robots" / "koch_v1_1.toml").read_text()
+    text = re.sub(r'mjcf = "([^"]+)"', lambda m: 'mjcf = "' + (
+        ROOT / "configs" / "robots" / m.group(1)).resolve().as_posix() + '"', text)
+    text = text.replace("goal_current = 300", f"goal_current = {goal_current}")
+    path = tmp_path / "koch.toml"
+    path.write_text(text)
+    koch = load_robot(path)
+    assert koch.joints[5].servo.goal_current == goal_current
+    ids = [j.servo.id for j in koch.joints]
+    hand_path = _hand_file(tmp_path, [(0.0, *[2048] * 6), (1.0, *[2048] * 5, 2548)], ids=ids)
+    chain = chain_for_robot(koch, clock="lockstep", lockstep_dt=1 / RATE,
+                            hand=load_hand(hand_path), return_delay=0)
+    with chain:
+        with get_backend("dynamixel")(koch, rate_hz=RATE, clock="lockstep",
+                                      port=chain.port_path) as backend:
+            assert backend.release([5]).ok
+            assert chain.servo(ids[5]).torque is compliant
+            start = backend.read().positions.copy()
+            for _ in range(300):
+                state = backend.read()
+                goal = start.copy()
+                goal[5] = state.positions[5]
+                assert backend.write(goal).ok
+            # either way the hand moved it: compliant under torque, or limp without
+            assert state.positions[5] == pytest.approx(500 * RAD_PER_TICK, abs=1e-9)
+            assert backend.hold_present().ok
+            assert chain.servo(ids[5]).torque
+
+
+@pytest.mark.parametrize("when", ["99999999999999999999t", "1e9", "86401s"])
+def test_a_key_press_beyond_a_day_is_refused(tmp_path, when):
+    """On the lockstep clock teach runs until the last press: one a day or more away
+    would keep it looping, so the script is refused at its line."""
+    path = _keys(tmp_path, f"0.5\n{when} q\n")
+    with pytest.raises(ConfigError) as info:
+        load_keys(path, 200.0)
+    assert "longest teaching session" in str(info.value) and "line 2" in str(info.value)

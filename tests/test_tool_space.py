@@ -406,11 +406,15 @@ def _bad_inputs(tmp_path: Path) -> dict[str, tuple[Path, str]]:
                 "nomodel.toml")
     cases["no MJCF"] = (_motion_file(tmp_path, "vx300s", _good(tmp_path), name="nomjcf.toml",
                                      robot=tmp_path / "nomodel.toml"), "model.mjcf")
+    loose = _motion_file(tmp_path, "vx300s", _good(tmp_path), name="loose.toml")
+    loose.write_text(re.sub(r"position_mm = [0-9.e+-]+", "position_mm = 1e9",
+                            loose.read_text()))
+    cases["tolerance too loose"] = (loose, "tolerance.position_mm")
     return cases
 
 
 BAD = ["non-unit quaternion", "both", "neither", "missing site", "unknown space",
-       "bezier middle time", "no MJCF"]
+       "bezier middle time", "no MJCF", "tolerance too loose"]
 
 
 @pytest.mark.parametrize("case", BAD)
@@ -512,3 +516,14 @@ def test_a_retimed_tool_motion_follows_the_same_path_knot_for_knot(tmp_path):
     want = motion.tool.path.position(motion.trajectory.times)
     assert np.linalg.norm(xyz - want, axis=1).max() * 1e3 <= TOL_MM
     assert motion.tool.deviation(traj).max_mm <= TOL_MM
+
+
+def test_run_refuses_another_mjcf_for_a_tool_space_motion(tmp_path, capsys):
+    """IK plans the joints on the robot config's MJCF: simulating another model would
+    not trace the path the deviation check proved."""
+    code = main(["run", str(MOTIONS / "wx250s_tool_arc.toml"), "--mjcf",
+                 str(ROOT / "sim" / "models" / "vx300s.xml"), "--no-plot",
+                 "--log", str(tmp_path / "r.csv")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--mjcf" in err[0], err
+    assert not (tmp_path / "r.csv").exists()

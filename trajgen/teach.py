@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from trajgen.backends.base import Backend, CycleResult
+from trajgen.bounds import MAX_DURATION_S
 from trajgen.errors import ConfigError, InputError
 from trajgen.motion import UNITS, _toml_string, write_motion_lines
 from trajgen.piecewise import PiecewiseCubic
@@ -88,6 +89,9 @@ def load_keys(path: str | os.PathLike, rate_hz: float) -> list[KeyPress]:
                               expected="seconds (1.5 or 1.5s) or ticks (300t)") from None
         if tick < 0:
             raise ConfigError("a press before the start", **where, expected="a time >= 0")
+        if tick > MAX_DURATION_S * rate_hz:
+            raise ConfigError("a press after the longest teaching session", **where,
+                              expected=f"a time within {MAX_DURATION_S:g} s (one day)")
         if presses and presses[-1].key == "q":
             raise ConfigError("a press after q", **where, expected="nothing after q")
         if presses and tick <= presses[-1].tick:

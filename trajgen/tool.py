@@ -61,6 +61,9 @@ IK_RATE_HZ = 50.0
 #: Default tool deviation tolerance: mm, deg.
 DEFAULT_POSITION_MM = 1.0
 DEFAULT_ORIENTATION_DEG = 1.0
+#: The loosest tool tolerances a file may give (mm, degrees)
+MAX_POSITION_MM = 50.0
+MAX_ORIENTATION_DEG = 30.0
 #: How far from 1 a file's quaternion norm may be.
 UNIT_NORM_TOLERANCE = 1e-6
 #: Names of the tool's rows in a report, after the robot's joints.
@@ -635,6 +638,13 @@ def _tolerance(top) -> tuple[float, float]:
     tt.unknown_keys({"position_mm", "orientation_deg"})
     mm = tt.number("position_mm", default=DEFAULT_POSITION_MM, positive=True)
     deg = tt.number("orientation_deg", default=DEFAULT_ORIENTATION_DEG, positive=True)
+    # IK converges to a fraction of the tolerance: a huge one would let it stop at the
+    # seed pose and call any path "within tolerance"
+    for key, value, most, unit in (("position_mm", mm, MAX_POSITION_MM, "mm"),
+                                   ("orientation_deg", deg, MAX_ORIENTATION_DEG, "deg")):
+        if value > most:
+            raise tt.error(key, value, "too loose to mean anything",
+                           f"a tolerance in (0, {most:g}] {unit}")
     return float(mm), float(deg)
 
 

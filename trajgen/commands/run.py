@@ -236,6 +236,14 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     motion = motion_from_args(args)
     robot = motion.robot
     made["robot"] = robot
+    mjcf = options.get("mjcf")
+    if motion.tool is not None and mjcf is not None and (
+            robot.mjcf is None or Path(mjcf).resolve() != Path(robot.mjcf).resolve()):
+        # its joints come from IK on the config's model: another would not trace the path
+        raise InputError("a tool-space motion is planned by IK on its robot's MJCF",
+                         key="--mjcf", value=str(mjcf),
+                         expected=f"no --mjcf (the robot's is {robot.mjcf}), or a robot "
+                                  "config whose [model] mjcf is this model")
     outputs = _outputs(args)
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
     check_bounds(motion, rate_hz=rate)        # its duration and ticks at this rate

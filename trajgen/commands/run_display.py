@@ -95,7 +95,7 @@ def print_summary(result: StreamResult, summary: dict) -> None:
     elif summary.get("bus"):
         lines.append("bus  " + ", ".join(f"{k} {v}" for k, v in summary["bus"].items()))
     for what, path in summary["files"].items():
-        lines.append(f"{what:<6}{path}")
+        lines.append(f"{what + ' ':<6}{path}")
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
 
 

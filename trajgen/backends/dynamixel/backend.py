@@ -631,7 +631,8 @@ class DynamixelBackend(Backend):
 
     def release(self, joints: Sequence[int]) -> CycleResult:
         """Torque off at ``joints`` (indices in the robot's joint order), bus by bus
-        (:meth:`BusLink.release`: a ``current_position`` joint keeps its compliant hold)."""
+        (:meth:`BusLink.release`: a ``current_position`` joint at a low Goal Current keeps
+        its compliant hold)."""
         wanted = set(int(j) for j in joints)
         failed = []
         for link in self.links:

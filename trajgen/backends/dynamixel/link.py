@@ -143,6 +143,11 @@ def servo_modes(joints: Sequence[Joint], indices: Sequence[int], models: Sequenc
     return tick_lo, tick_hi, currents
 
 
+#: The most Goal Current (a fraction of the model's Current Limit) a current-based
+#: position joint may hold with and still count as a compliant hold while taught by hand
+COMPLIANT_CURRENT_FRACTION = 0.25
+
+
 class BusLink:
     """The servos of one bus (see the module docstring and the backend's): ``indices``
     are their joints' places in the robot's joint order."""
@@ -824,13 +829,24 @@ class BusLink:
         return self._held
 
     # -- teaching by hand --------------------------------------------------------------
+    def compliant(self, k: int) -> bool:
+        """Whether joint ``k`` of this link is held compliantly while taught: current-based
+        position at a Goal Current of at most COMPLIANT_CURRENT_FRACTION of its model's
+        Current Limit."""
+        limit = self.models[k].current_limit
+        return (self.modes[k] == "current_position" and self.goal_current[k] is not None
+                and limit is not None
+                and self.goal_current[k] <= COMPLIANT_CURRENT_FRACTION * limit)
+
     def release(self, ks: Sequence[int]) -> CycleResult:
         """Torque Enable 0 at the servos of this bus's joints ``ks`` (indices into this
         link's joints), each confirmed by its status, with the retries; a
-        ``current_position`` joint keeps its torque: its Goal Current is the compliant
-        hold the config asks for.  The servos released are remembered for
-        :meth:`hold_present`."""
-        ids = [self.ids[k] for k in ks if self.modes[k] != "current_position"]
+        ``current_position`` joint with a low Goal Current (at most
+        COMPLIANT_CURRENT_FRACTION of its model's Current Limit) keeps its torque: that
+        is the compliant hold the config asks for, which a hand overpowers; one with a
+        higher Goal Current would hold stiff, so it is released like the others.  The
+        servos released are remembered for :meth:`hold_present`."""
+        ids = [self.ids[k] for k in ks if not self.compliant(k)]
         self._released = sorted(set(self._released) | set(ids))
         try:
             failed = self._set_torque(ids, 0)

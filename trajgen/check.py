@@ -225,7 +225,7 @@ def _positive_per_joint(value, n_joints, name):
     return a
 
 
-def _optional_per_joint(value, n_joints, name, *, zero_ok=False):
+def optional_per_joint(value, n_joints, name, *, zero_ok=False):
     """None, or a bound per joint (J,) from a scalar or (J,): positive (>= 0 where
     ``zero_ok``), +inf meaning that joint is not bounded; NaN is refused."""
     if value is None:
@@ -300,8 +300,8 @@ def check_trajectory(traj: PiecewiseCubic, lower=None, upper=None, max_velocity=
     upper = _per_joint(upper, J, "upper")
     vmax = _positive_per_joint(max_velocity, J, "max_velocity")
     amax = _positive_per_joint(max_acceleration, J, "max_acceleration")
-    jmax = _optional_per_joint(max_jerk, J, "max_jerk")
-    jump = _optional_per_joint(max_acceleration_jump, J, "max_acceleration_jump",
+    jmax = optional_per_joint(max_jerk, J, "max_jerk")
+    jump = optional_per_joint(max_acceleration_jump, J, "max_acceleration_jump",
                                zero_ok=True)
     if lower is not None and upper is not None and np.any(lower >= upper):
         j = int(np.flatnonzero(lower >= upper)[0])
@@ -448,7 +448,7 @@ def limit_stretch(traj: PiecewiseCubic, max_velocity, max_acceleration,
     max_velocity = _positive_per_joint(max_velocity, traj.n_joints, "max_velocity")
     max_acceleration = _positive_per_joint(max_acceleration, traj.n_joints,
                                            "max_acceleration")
-    max_jerk = _optional_per_joint(max_jerk, traj.n_joints, "max_jerk")
+    max_jerk = optional_per_joint(max_jerk, traj.n_joints, "max_jerk")
     if max_velocity is None or max_acceleration is None:
         raise InputError("both limits are needed", key="max_velocity" if max_velocity is
                          None else "max_acceleration", value=None,
@@ -495,8 +495,10 @@ def knot_accelerations(traj: PiecewiseCubic) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _inner_velocity_jumps(traj) -> np.ndarray:
-    """(K - 2, J) True at each inner knot and joint where the velocity jumps (by the
-    rounding allowance of :func:`_velocity_jumps`)."""
+    """(K - 2, J) True at each inner knot and joint where the velocity jumps beyond its
+    rounding: an arriving velocity is the sum c1 + 2 c2 h + 3 c3 h^2 of the segment
+    before, whose rounding grows with those terms (|dp| / h on a short segment), not
+    with its value."""
     K = traj.times.size
     if traj.continuous_velocity or K < 3:
         return np.zeros((max(K - 2, 0), traj.n_joints), dtype=bool)
@@ -587,11 +589,10 @@ def _velocity_jumps(traj, rows, from_rest):
     if traj.continuous_velocity or K < 3:
         return                                          # C1 by construction inside
     # Arriving at knot i + 1: the end of segment i; leaving it: the start of segment i + 1.
-    arrive, leave = traj.segment_ends(1)[:-1], d1[0, 1:]
-    scale = np.maximum(1.0 + np.maximum(np.abs(arrive), np.abs(leave)), 1.0 + terms()[:-1])
-    idx = np.flatnonzero(np.abs(leave - arrive) > 1e-9 * scale)
+    idx = np.flatnonzero(_inner_velocity_jumps(traj))
     if not idx.size:
         return
+    arrive, leave = traj.segment_ends(1)[:-1], d1[0, 1:]
     J = traj.n_joints
     knot = idx // J
     joint = idx - knot * J

@@ -16,12 +16,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from trajgen.check import LIMIT_SLACK, CheckReport, check_trajectory
+from trajgen.check import LIMIT_SLACK, CheckReport, check_trajectory, optional_per_joint
 from trajgen.errors import InputError
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.splines import build as build_spline
 from trajgen.timing import per_joint_limit, prove_within_limits
-from trajgen.validate import real_array
 
 if TYPE_CHECKING:
     from trajgen.robot import Robot
@@ -83,22 +82,6 @@ def segment_stretch(traj: PiecewiseCubic, vmax, amax, jmax=None) -> np.ndarray:
     if jmax is not None:
         np.maximum(need, np.cbrt(np.abs(traj.planes(3)[0]) / jmax), out=need)
     return np.max(need, axis=1)
-
-
-def _jerk_bound(value, n_joints):
-    """(J,) jerk limits from a scalar or (J,): positive, inf for a joint left unbounded."""
-    a = real_array(value, "max_jerk", finite=False)
-    a = np.full(n_joints, float(a)) if a.ndim == 0 else a
-    if a.shape != (n_joints,):
-        raise InputError("must be a scalar or one value per joint", key="max_jerk",
-                         value=a.shape, expected=f"shape ({n_joints},)")
-    bad = np.isnan(a) | (a <= 0)
-    if bad.any():
-        j = int(np.flatnonzero(bad)[0])
-        raise InputError("limits must be positive", key=f"max_jerk[{j}]",
-                         value=float(a[j]), expected="a number > 0 (rad/s^3; inf: this "
-                                                     "joint is not bounded)")
-    return a
 
 
 def _rest_runs(traj: PiecewiseCubic) -> np.ndarray:
@@ -227,7 +210,7 @@ def retime(traj: PiecewiseCubic, robot: Robot | None = None, *,
     amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
     if max_jerk is None and robot is not None:
         max_jerk = getattr(robot, "max_jerk", None)
-    jmax = None if max_jerk is None else _jerk_bound(max_jerk, J)
+    jmax = optional_per_joint(max_jerk, J, "max_jerk")
     # Factors against the checker's own slack: a curve it passes is left alone.
     v_ok, a_ok = vmax + LIMIT_SLACK, amax + LIMIT_SLACK
     j_ok = None if jmax is None else jmax + LIMIT_SLACK

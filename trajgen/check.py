@@ -494,6 +494,27 @@ def knot_accelerations(traj: PiecewiseCubic) -> tuple[np.ndarray, np.ndarray]:
     return traj.segment_ends(2)[:-1], traj.planes(2)[0, 1:]
 
 
+def reached_maxima(traj: PiecewiseCubic, reached: float) -> tuple[np.ndarray, np.ndarray]:
+    """(|jerk| (J,) rad/s^3, acceleration jump (J,) rad/s^2): the largest of ``traj``
+    played from its start up to local time ``reached`` (s, its last sample): 6 c3 of
+    each segment a sample reached (a sample on a knot belongs to the segment it starts),
+    the jumps at the inner knots passed, and, once its end was reached, the arrival at
+    rest (zero acceleration).  How it was entered is the caller's to add."""
+    traj = as_trajectory(traj)
+    t, c = traj.times, traj.coeffs
+    jerk, jump = np.zeros(traj.n_joints), np.zeros(traj.n_joints)
+    used = t[:-1] <= reached
+    if used.any():
+        jerk = np.abs(6.0 * c[used, 3]).max(axis=0)
+    crossed = t[1:-1] <= reached
+    if crossed.any():
+        arriving, leaving = knot_accelerations(traj)
+        jump = np.abs(leaving[crossed] - arriving[crossed]).max(axis=0)
+    if reached >= t[-1]:
+        jump = np.maximum(jump, np.abs(traj.segment_ends(2)[-1]))
+    return jerk, jump
+
+
 def _inner_velocity_jumps(traj) -> np.ndarray:
     """(K - 2, J) True at each inner knot and joint where the velocity jumps beyond its
     rounding: an arriving velocity is the sum c1 + 2 c2 h + 3 c3 h^2 of the segment

@@ -43,7 +43,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from trajgen.check import check_trajectory, knot_accelerations
+from trajgen.check import check_trajectory, reached_maxima
 from trajgen.errors import InputError, TrajgenError
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import Robot
@@ -362,14 +362,6 @@ def plan_brake(state, max_acceleration: ArrayLike, *, joint_names=None) -> Piece
 
 
 # ---------------------------------------------------------------------------- jerk-limited
-def _jerk_limits(robot) -> np.ndarray | None:
-    """(J,) jerk limits of every change (:attr:`trajgen.robot.Robot.planning_jerk`: where
-    the robot bounds jerk or acceleration jumps on any joint), else None
-    (acceleration-only)."""
-    jerk = getattr(robot, "planning_jerk", None)
-    return None if jerk is None else np.asarray(jerk, dtype=float)
-
-
 def _ramp_pieces(a0: float, jmax: float) -> list:
     """[(duration, jerk)]: the acceleration a0 ramped to zero at jmax."""
     return [(abs(a0) / jmax, -math.copysign(jmax, a0))] if a0 != 0.0 else []
@@ -594,9 +586,11 @@ class LiveTrajectory:
         self.J = robot.n_joints
         self.lower, self.upper = robot.lower, robot.upper
         self.vmax, self.amax = robot.max_velocity, robot.max_acceleration
-        #: (J,) jerk limits where every joint gives max_jerk: every change is then
-        #: jerk-limited and C2 (see :func:`plan_to_goal_jerk`); else None.
-        self.jmax = _jerk_limits(robot)
+        #: (J,) jerk limits (Robot.planning_jerk) where the robot bounds jerk or
+        #: acceleration jumps on any joint: every change is then jerk-limited and C2
+        #: (see :func:`plan_to_goal_jerk`); else None.
+        jerk = getattr(robot, "planning_jerk", None)
+        self.jmax = None if jerk is None else np.asarray(jerk, dtype=float)
         self.joint_names = robot.joint_names
         self.rate = real_number(rate_hz, "rate_hz", low=0.0, high=1e5, open_low=True,
                                 expected="a rate in (0, 100000] Hz")
@@ -667,19 +661,10 @@ class LiveTrajectory:
         last = (successor.start if successor is not None else self._last_tick + 1) - 1
         if last < piece.start:
             return
-        tr = piece.traj
-        t, c = tr.times, tr.coeffs
-        reached = (last - piece.start) / self.rate          # local time of the last tick
-        used = t[:-1] <= reached
         jerk, jump = sent
-        np.maximum(jerk, np.abs(6.0 * c[used, 3]).max(axis=0), out=jerk)
-        crossed = t[1:-1] <= reached
-        if crossed.any():
-            arriving, leaving = knot_accelerations(tr)
-            np.maximum(jump, np.abs(leaving[crossed] - arriving[crossed]).max(axis=0),
-                       out=jump)
-        if reached >= tr.t_end and np.any(tr.coeffs[:, 1:]):
-            np.maximum(jump, np.abs(tr.segment_ends(2)[-1]), out=jump)   # came to rest
+        j, a = reached_maxima(piece.traj, (last - piece.start) / self.rate)
+        np.maximum(jerk, j, out=jerk)
+        np.maximum(jump, a, out=jump)
         if successor is not None:
             before = self._eval(piece, successor.start).acceleration
             after = self._eval(successor, successor.start).acceleration

@@ -401,7 +401,8 @@ def _untimed(top, path, robot, kind, ends, tension, playback, cycles, pos, vel, 
     if playback != "once":
         steps = np.ones(len(pos) if playback == "loop" else len(pos) - 1)
         pos = KeyframeController(len(pos), steps, playback).unroll(pos, cycles)[1]
-    jerk = _plan_jerk(robot) if kind == "hermite" else None
+    # S-curves where the robot bounds jerk or acceleration jumps anywhere
+    jerk = robot.planning_jerk if kind == "hermite" else None
 
     def timed_at(factor):
         return plan(pos, robot.max_velocity, robot.max_acceleration, kind, factor,
@@ -435,13 +436,6 @@ def _untimed(top, path, robot, kind, ends, tension, playback, cycles, pos, vel, 
     return Motion(path, robot, kind, ends, tension, playback, cycles, p.times, pos,
                   p.velocities if kind == "hermite" else None, p.trajectory, speed, units,
                   held)
-
-
-def _plan_jerk(robot: Robot) -> np.ndarray | None:
-    """The jerk limits (J,) of the Hermite planner: the robot's planning jerk (its
-    max_jerk, a default for joints without one) where it bounds jerk or acceleration jumps
-    on any joint, else None (acceleration-limited)."""
-    return robot.planning_jerk
 
 
 def _loop_durations(top: Table, t, pos):

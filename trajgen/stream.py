@@ -71,7 +71,7 @@ import numpy as np
 
 from trajgen.backends.base import Backend, Status
 from trajgen.bounds import check_duration, check_tick_count, tick_count
-from trajgen.check import LIMIT_SLACK, CheckReport, check_trajectory, knot_accelerations
+from trajgen.check import LIMIT_SLACK, CheckReport, check_trajectory, reached_maxima
 from trajgen.errors import CheckFailed, InputError
 from trajgen.log import FAULT, LATE, MOTION, MOVE_TO_START, SETTLE, SKIPPED, TickLog
 from trajgen.piecewise import PiecewiseCubic
@@ -206,29 +206,19 @@ def sent_jerk(spans, joint_names) -> tuple[dict[str, float], dict[str, float]]:
     sent, exact from the pieces: ({joint: jerk}, {joint: jump}).
 
     spans: (trajectory, t_reached) pairs, each streamed from rest at its start up to its
-    time ``t_reached`` (s; at or past its end: the whole of it, then held at rest).  A
-    segment counts once a sample inside it was sent (its jerk is 6 c3); an inner knot once
-    a sample after it was (|leaving - arriving| acceleration, from
-    :func:`~trajgen.check.knot_accelerations`); the start jumps from rest to the first
-    segment's acceleration once anything moved, the end from the last back to rest once
-    it was reached.
+    time ``t_reached`` (s; at or past its end: the whole of it, then held at rest): what
+    :func:`~trajgen.check.reached_maxima` counts up to there, and the start's jump from
+    rest to the first segment's acceleration once anything moved.
     """
     J = len(joint_names)
     jerk, jump = np.zeros(J), np.zeros(J)
     for traj, t_reached in spans:
-        t = traj.times
-        if not t_reached > t[0]:
+        if not t_reached > traj.times[0]:
             continue                                   # nothing after its first sample
-        used = t[:-1] < t_reached                      # (S,) segments entered
-        c = traj.coeffs
-        jerk = np.maximum(jerk, np.abs(6.0 * c[used, 3]).max(axis=0))
-        arriving, leaving = knot_accelerations(traj)
-        crossed = t[1:-1] < t_reached                  # (K - 2,) inner knots passed
-        if crossed.any():
-            jump = np.maximum(jump, np.abs(leaving[crossed] - arriving[crossed]).max(axis=0))
-        jump = np.maximum(jump, np.abs(2.0 * c[0, 2]))
-        if t_reached >= t[-1]:
-            jump = np.maximum(jump, np.abs(traj.segment_ends(2)[-1]))
+        j, a = reached_maxima(traj, t_reached)
+        np.maximum(jerk, j, out=jerk)
+        np.maximum(jump, a, out=jump)
+        np.maximum(jump, np.abs(2.0 * traj.coeffs[0, 2]), out=jump)    # from rest
     return ({n: float(x) for n, x in zip(joint_names, jerk)},
             {n: float(x) for n, x in zip(joint_names, jump)})
 

@@ -61,6 +61,10 @@ from trajgen.splines import hermite
 from trajgen.retiming import Retiming, retime
 from trajgen.timing import DEFAULT_HOLD, PLAN_KINDS, plan
 from trajgen.tomlfile import Table, shown_path, is_file, is_number, read_toml
+from trajgen.tomlfile import plain_item as _plain
+from trajgen.tomlfile import put_item as _put
+from trajgen.tomlfile import set_item as _set
+from trajgen.tomlfile import set_number as _set_number
 
 UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 #: one turn in each of the UNITS (exact in deg)
@@ -813,33 +817,6 @@ def _source_document(motion: Motion, source: str | None):
         except Exception:                 # tomlkit's errors: not TOML after all
             pass
     return tomlkit.document()
-
-
-def _plain(item):
-    return item.unwrap() if hasattr(item, "unwrap") else item
-
-
-def _put(table, key: str, item) -> None:
-    if key in table:
-        table[key] = item
-    else:
-        table.add(key, item)
-
-
-def _set(table, key: str, value) -> None:
-    """``table[key] = value``, keeping the item (and its comment) when it says that."""
-    if key in table and type(_plain(table[key])) is type(value) and _plain(
-            table[key]) == value:
-        return
-    _put(table, key, value)
-
-
-def _set_number(table, key: str, value: float) -> None:
-    import tomlkit
-
-    if key in table and is_number(_plain(table[key])) and _plain(table[key]) == value:
-        return                                   # as written: 0 stays 0, a comment stays
-    _put(table, key, tomlkit.value(repr(value)))
 
 
 def _set_row(table, key: str, row: list[float], names: list[str],

@@ -174,3 +174,39 @@ class Table:
         if extra:
             raise self.error(extra[0], self.data[extra[0]], "unknown key",
                              f"one of {sorted(allowed)}")
+
+
+# -- writing: the one tomlkit writer of trajgen's files (motion files, robot configs) ----
+# Each keeps the item already in the document (its comment, its spelling) where it says
+# the value meant, so a file written back keeps its comments and layout.
+
+def plain_item(item):
+    """A tomlkit item as the plain Python value it holds (a plain value as itself)."""
+    return item.unwrap() if hasattr(item, "unwrap") else item
+
+
+def put_item(table, key: str, item) -> None:
+    """``table[key] = item``: replaced in place when present, else added at the end."""
+    if key in table:
+        table[key] = item
+    else:
+        table.add(key, item)
+
+
+def set_item(table, key: str, value) -> None:
+    """``table[key] = value``, keeping the item (and its comment) when it says that."""
+    if key in table and type(plain_item(table[key])) is type(value) and plain_item(
+            table[key]) == value:
+        return
+    put_item(table, key, value)
+
+
+def set_number(table, key: str, value: float) -> None:
+    """A float at ``key`` written as its shortest repr, keeping the item as written when
+    it reads back to ``value`` (``0`` stays ``0``, its comment stays)."""
+    import tomlkit
+
+    if key in table and is_number(plain_item(table[key])) and plain_item(
+            table[key]) == value:
+        return
+    put_item(table, key, tomlkit.value(repr(value)))

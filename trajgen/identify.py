@@ -1,0 +1,613 @@
+"""Measuring what the arm does: each joint's servo stiffness, its lag at several speeds
+and the largest velocity and acceleration it tracks within its path tolerance, from test
+motions streamed to any open backend (``trajgen identify``).
+
+The test motions (:func:`test_motions`) move one joint at a time about a ``pose`` (the
+others held there), inside an envelope: ``fraction`` of the joint's range, half each
+side (less where the pose is near a limit).  Each is a jerk-limited S-curve through rest
+waypoints (:func:`trajgen.timing.plan_times`), proven by the exact check against the
+robot's own limits and streamed by the :class:`~trajgen.stream.Streamer` like any run:
+
+* ``static``: at the slowest level, to +A/2 from below, held; to +A and back to +A/2
+  from above, held; to -A/2 from above, held; to -A and back to -A/2 from below, held;
+  back to the pose.  Each pose held from both sides, so the friction band cancels in the
+  mean of the two errors.
+* ``level L`` for each level L (fractions of the joint's ``max_velocity`` and
+  ``max_acceleration``, stepped up; the first one the arm does not track within its path
+  tolerance ends the joint's series): pose -> +A -> -A -> pose.
+
+A position servo holds ``tau = k (setpoint - measured)``, ``k`` its stiffness (N m/rad;
+in MuJoCo ``kp * gear^2`` of each position actuator on the joint, summed).  What ``k``
+must supply is read from the robot's MJCF (:class:`ArmModel`):
+
+* where gravity loads the joint (the model's gravity torque at the held pose,
+  ``qfrc_bias`` at rest, is more than the friction band shows): ``k = tau_g . e / e . e``
+  over the held poses, each error the mean of its two approaches (:func:`gravity_fit`);
+* elsewhere (a vertical axis: waist, shoulder_pan, joint1, and a wrist rotation whose
+  gravity torque is below its friction), from the accelerations of the slow levels: the
+  rigid-body torque ``M(q) q'' + c(q, q')`` of the measured motion (the inertia from the
+  model's mass matrix) against ``k e + d e' - f sign(q') + c0`` by least squares
+  (:func:`inertia_fit`; ``d`` the damping the velocity feed-forward leaves, ``f`` the
+  friction), the measured derivatives from a Savitzky-Golay filter.
+
+A servo that does not behave as a spring (the emulator's first-order physics, which
+lands on every goal: no sag under any gravity torque, an error that does not follow the
+torque) has no stiffness: it is reported as None with the reason, never as a number.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from trajgen.backends.base import Backend
+from trajgen.check import check_trajectory
+from trajgen.errors import InputError
+from trajgen.log import MOTION
+from trajgen.piecewise import PiecewiseCubic
+from trajgen.robot import DEFAULT_JERK_PER_S, TOLERANCE_RANGE, Robot
+from trajgen.stream import StreamResult, Streamer
+from trajgen.timing import plan
+
+#: The envelope's default: the test motions span this fraction of each joint's range
+DEFAULT_FRACTION = 0.2
+#: The default levels: fractions of each joint's max_velocity and max_acceleration
+DEFAULT_LEVELS = (0.25, 0.5, 0.75, 1.0)
+#: s each pose of the static test is held; the last HOLD_WINDOW of it is averaged
+DEFAULT_HOLD_S = 1.5
+HOLD_WINDOW = 0.4
+#: The levels whose motions the inertia fit uses (at most this fraction of the limits:
+#: above it the actuators may saturate, where the error no longer follows the torque)
+FIT_LEVEL = 0.5
+#: N m: a joint whose model gravity torque stays below this at the held poses carries
+#: none (a vertical axis); it is measured from its accelerations
+GRAVITY_MIN = 1e-3
+#: The static test's mean sag must exceed this many times its friction half-band, else
+#: friction hides gravity there and the joint is measured from its accelerations
+BAND_RATIO = 2.0
+#: The inertia fit leaves out the ticks below this fraction of the joint's peak speed,
+#: where friction turns over and is no step
+SLOW_FRACTION = 0.1
+#: The least R^2 of an inertia fit whose stiffness is reported
+MIN_R2 = 0.9
+#: Savitzky-Golay window (s) and polynomial order for the measured derivatives
+SG_WINDOW_S = 0.05
+SG_ORDER = 3
+#: Safety factors of the recommendations: the path tolerance over the worst error at the
+#: recommended limits (plus the sag the rest of the range adds), the goal tolerance over
+#: the worst static error over the range (sag and friction band)
+PATH_MARGIN = 2.0
+GOAL_MARGIN = 1.5
+#: The least tolerance recommended, rad (m)
+MIN_TOLERANCE = 0.01
+#: Poses drawn inside the limits to find the largest gravity sag over a joint's range
+RANGE_SAMPLES = 512
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Where and how hard the test motions go: ``fraction`` of each joint's range (the
+    whole span, half each side of the pose), ``levels`` (fractions in (0, 1] of its
+    velocity and acceleration limits, increasing) and ``hold_s`` (s each static pose is
+    held)."""
+
+    fraction: float = DEFAULT_FRACTION
+    levels: tuple[float, ...] = DEFAULT_LEVELS
+    hold_s: float = DEFAULT_HOLD_S
+
+    def __post_init__(self):
+        if not (math.isfinite(self.fraction) and 0 < self.fraction <= 1):
+            raise InputError("the envelope is a fraction of each joint's range",
+                             key="--envelope", value=self.fraction,
+                             expected="a number in (0, 1]")
+        levels = tuple(float(x) for x in self.levels)
+        if not levels or not all(math.isfinite(x) and 0 < x <= 1 for x in levels) or any(
+                b <= a for a, b in zip(levels, levels[1:])):
+            raise InputError("levels are fractions of the limits, stepped up",
+                             key="--levels", value=",".join(f"{x:g}" for x in self.levels),
+                             expected="increasing numbers in (0, 1], e.g. 0.25,0.5,0.75,1")
+        object.__setattr__(self, "levels", levels)
+        if not (math.isfinite(self.hold_s) and 0.2 <= self.hold_s <= 10):
+            raise InputError("the hold of a static pose is out of range", key="--hold",
+                             value=self.hold_s, expected="a number of s in [0.2, 10]")
+
+
+@dataclass(frozen=True)
+class TestMotion:
+    """One test motion of joint ``joint`` (index): ``kind`` "static" or "level",
+    ``level`` its fraction of the limits, the trajectory (s from 0) and, for the static
+    test, the hold windows (start, end) s over which the held error is averaged, with the
+    side each was approached from (+1 from below, -1 from above) and its pose's index."""
+
+    joint: int
+    kind: str
+    level: float
+    trajectory: PiecewiseCubic
+    holds: tuple[tuple[float, float, int, int], ...] = ()
+
+    @property
+    def name(self) -> str:
+        return "static" if self.kind == "static" else f"level {self.level:g}"
+
+
+#: The share of each joint's range kept clear of its limits by the test motions
+LIMIT_MARGIN = 0.02
+
+
+def amplitudes(robot: Robot, fraction: float) -> np.ndarray:
+    """(J,) rad: the envelope's half-span: ``fraction`` of each joint's range, halved, at
+    most what leaves LIMIT_MARGIN of the range clear at both ends."""
+    span = robot.upper - robot.lower
+    return np.minimum(fraction, 1.0 - 2.0 * LIMIT_MARGIN) * span / 2.0
+
+
+def centres(robot: Robot, pose: np.ndarray, fraction: float) -> np.ndarray:
+    """(J,) rad: where each joint's test motions are centred: its ``pose`` value, moved
+    inwards just enough for the envelope to stay LIMIT_MARGIN of the range clear of its
+    limits (a joint held at a limit, like a closed gripper)."""
+    span = robot.upper - robot.lower
+    a = amplitudes(robot, fraction)
+    room = LIMIT_MARGIN * span + a
+    return np.clip(pose, robot.lower + room, robot.upper - room)
+
+
+def _levelled(robot: Robot, level: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vmax, amax, jerk) (J,) of a level: the limits times ``level``; the jerk ramps the
+    acceleration in 0.1 s (DEFAULT_JERK_PER_S), or the robot's max_jerk times level."""
+    vmax, amax = level * robot.max_velocity, level * robot.max_acceleration
+    jerk = DEFAULT_JERK_PER_S * amax
+    if robot.max_jerk is not None:
+        jerk = np.minimum(jerk, np.where(np.isfinite(robot.max_jerk),
+                                         level * robot.max_jerk, np.inf))
+    return vmax, amax, jerk
+
+
+def _moves(robot: Robot, pose: np.ndarray, j: int, offsets, level: float,
+           hold: float | None = None):
+    """The S-curve through pose + offsets[k] on joint j (the others at the pose), at
+    ``level``: (trajectory, waypoint times)."""
+    points = np.repeat(pose[None, :], len(offsets), axis=0)
+    points[:, j] += np.asarray(offsets, dtype=float)
+    vmax, amax, jerk = _levelled(robot, level)
+    kwargs = {} if hold is None else {"hold": hold}
+    timing = plan(points, vmax, amax, kind="hermite", max_jerk=jerk,
+                  joint_names=robot.joint_names, **kwargs)
+    return timing.trajectory, np.asarray(timing.times, dtype=float)
+
+
+def test_motions(robot: Robot, pose: np.ndarray, j: int,
+                 envelope: Envelope) -> list[TestMotion]:
+    """Joint j's test motions about ``pose`` (J,) rad (joint j at its :func:`centres`
+    value, the others held at the pose): the static test, then one per level (see the
+    module docstring)."""
+    a = amplitudes(robot, envelope.fraction)[j]
+    pose = np.array(pose, dtype=float)
+    pose[j] = centres(robot, pose, envelope.fraction)[j]
+    h = a / 2.0
+    # pose, +h (from below), hold, +A, +h (from above), hold, -h (from above), hold,
+    # -A, -h (from below), hold, pose
+    offsets = [0.0, h, h, a, h, h, -h, -h, -a, -h, -h, 0.0]
+    traj, times = _moves(robot, pose, j, offsets, envelope.levels[0], envelope.hold_s)
+    holds = []
+    for (k, side, which) in ((1, +1, 0), (4, -1, 0), (6, -1, 1), (9, +1, 1)):
+        t1 = float(times[k + 1])
+        holds.append((t1 - HOLD_WINDOW * envelope.hold_s, t1, side, which))
+    out = [TestMotion(j, "static", envelope.levels[0], traj, tuple(holds))]
+    for level in envelope.levels:
+        traj, _ = _moves(robot, pose, j, [0.0, a, -a, 0.0], level)
+        out.append(TestMotion(j, "level", level, traj))
+    return out
+
+
+class ArmModel:
+    """The robot's MJCF as the measurement reads it: gravity and rigid-body torques at
+    measured states and the stiffness its position actuators stand for.  Joints the robot
+    does not map stay where the initial keyframe puts them, at rest."""
+
+    def __init__(self, robot: Robot, mjcf=None):
+        from trajgen.backends.mujoco.model import import_mujoco, robot_model
+
+        self.mujoco = mujoco = import_mujoco()
+        self.model, self.map = robot_model(robot, mjcf)
+        self.data = mujoco.MjData(self.model)
+        if self.map.keyframe >= 0:
+            mujoco.mj_resetDataKeyframe(self.model, self.data, self.map.keyframe)
+        self.qpos = np.array(self.data.qpos)
+        self.dof = np.arange(self.model.nv)[self.map.dof]
+
+    def initial_pose(self) -> np.ndarray:
+        """(J,) rad: the robot's joints at the initial keyframe (qpos0 without one)."""
+        return self.qpos[self.map.qpos].copy()
+
+    def stiffness(self) -> np.ndarray:
+        """(J,) N m/rad the MJCF's position actuators stand for: sum of kp * gear^2."""
+        out = np.zeros(len(self.map.names))
+        for a, j, g in zip(self.map.actuators, self.map.actuator_joint,
+                           self.map.actuator_gear):
+            out[j] += self.model.actuator_gainprm[a, 0] * g * g
+        return out
+
+    def _state(self, q, qd=None) -> None:
+        d = self.data
+        d.qpos[:] = self.qpos
+        d.qpos[self.map.qpos] = q
+        d.qvel[:] = 0.0
+        if qd is not None:
+            d.qvel[self.map.dof] = qd
+        self.mujoco.mj_fwdPosition(self.model, d)
+        self.mujoco.mj_fwdVelocity(self.model, d)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """(N, J) N m: the gravity torque at rest at poses q (N, J) rad (``qfrc_bias``
+        with zero velocity): what each servo holds."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        out = np.empty_like(q)
+        for i, row in enumerate(q):
+            self._state(row)
+            out[i] = self.data.qfrc_bias[self.map.dof]
+        return out
+
+    def rigid_torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """(N, J) N m: ``M(q) q'' + c(q, q')`` of the robot's joints at states (N, J) (rad,
+        rad/s, rad/s^2; the other joints at rest): the torque the joints need beyond
+        damping and friction, the armature included (it is in M)."""
+        out = np.empty_like(np.asarray(q, dtype=float))
+        dof = self.dof
+        acc, res = np.zeros(self.model.nv), np.zeros(self.model.nv)
+        for i in range(len(q)):
+            self._state(q[i], qd[i])
+            acc[dof] = qdd[i]
+            self.mujoco.mj_mulM(self.model, self.data, res, acc)
+            out[i] = res[dof] + self.data.qfrc_bias[dof]
+        return out
+
+    def largest_gravity(self, robot: Robot, samples: int = RANGE_SAMPLES,
+                        seed: int = 0) -> np.ndarray:
+        """(J,) N m: the largest |gravity torque| of each joint over poses drawn
+        uniformly inside the robot's limits (and at the corners' midpoints' zero)."""
+        rng = np.random.default_rng(seed)
+        q = rng.uniform(robot.lower, robot.upper, size=(samples, robot.n_joints))
+        q[0] = np.clip(0.0, robot.lower, robot.upper)
+        return np.abs(self.gravity(q)).max(axis=0)
+
+
+def savgol(x: np.ndarray, dt: float, derivative: int, window_s: float = SG_WINDOW_S,
+           order: int = SG_ORDER) -> np.ndarray:
+    """The Savitzky-Golay estimate of ``x`` (N,) sampled every ``dt`` s, or of its first
+    or second derivative (per s, per s^2), NaN within half a window of the ends."""
+    half = max(order // 2 + 1, int(round(window_s / dt / 2)))
+    k = np.arange(-half, half + 1) * dt
+    V = np.vander(k, order + 1, increasing=True)          # (W, order + 1)
+    coef = np.linalg.pinv(V)[derivative] * math.factorial(derivative)
+    out = np.full(len(x), np.nan)
+    if len(x) > 2 * half:
+        out[half:-half] = np.convolve(x, coef[::-1], mode="valid")
+    return out
+
+
+@dataclass
+class Run:
+    """One test motion as streamed: the motion's rows (times s from its start, setpoints
+    and measurements (N, J) rad, the setpoint each measurement was taken under, i.e. the
+    one before it), and how it ended."""
+
+    test: TestMotion
+    result: StreamResult
+    t: np.ndarray
+    commanded: np.ndarray
+    measured: np.ndarray
+    held: np.ndarray
+
+    @classmethod
+    def of(cls, test: TestMotion, result: StreamResult) -> "Run":
+        rows = result.log.rows()
+        use = np.flatnonzero(rows["phase"] == MOTION)
+        use = use[np.isfinite(rows["measured"][use]).all(axis=1)]
+        cmd, meas = rows["commanded"], rows["measured"]
+        held = cmd[np.maximum(use - 1, 0)]
+        t = rows["scheduled"][use] - (rows["scheduled"][use[0]] if use.size else 0.0)
+        return cls(test, result, t, cmd[use], meas[use], held)
+
+    @property
+    def error(self) -> np.ndarray:
+        """(N, J) rad: |measured - commanded| on the tick (what the path tolerance
+        bounds)."""
+        return np.abs(self.measured - self.commanded)
+
+    @property
+    def tracked(self) -> bool:
+        return self.result.stopped == "done"
+
+
+@dataclass
+class JointResult:
+    """What identify found for one joint (rad, rad/s, rad/s^2, N m/rad, s)."""
+
+    name: str
+    stiffness: float | None = None
+    method: str | None = None          #: "gravity" | "inertia" | None
+    note: str = ""                     #: why there is no stiffness, or the fit's quality
+    model_stiffness: float | None = None
+    friction_band: float | None = None  #: rad: half the difference of the two approaches
+    levels: list[dict] = field(default_factory=list)
+    tracked_level: float | None = None  #: the largest level tracked, None: not even one
+    recommended: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"stiffness": self.stiffness, "method": self.method, "note": self.note,
+                "model_stiffness": self.model_stiffness,
+                "friction_band": self.friction_band, "levels": self.levels,
+                "tracked_level": self.tracked_level, "recommended": self.recommended}
+
+
+@dataclass
+class Identification:
+    """Every joint's :class:`JointResult` (robot order), the pose and envelope, the test
+    motions run, the seconds of motion and of wall time, and how it ended
+    (``stopped``: "done" | "signal"; ``signal`` its number)."""
+
+    joints: list[JointResult]
+    pose: np.ndarray
+    amplitude: np.ndarray
+    envelope: Envelope
+    runs: list[Run]
+    motion_s: float
+    elapsed_s: float
+    stopped: str = "done"
+    signal: int | None = None
+
+    def to_dict(self) -> dict:
+        return {"pose": [float(x) for x in self.pose],
+                "amplitude": [float(x) for x in self.amplitude],
+                "envelope": {"fraction": self.envelope.fraction,
+                             "levels": list(self.envelope.levels),
+                             "hold_s": self.envelope.hold_s},
+                "tests": len(self.runs), "motion_s": self.motion_s,
+                "elapsed_s": self.elapsed_s, "stopped": self.stopped,
+                "joints": {r.name: r.to_dict() for r in self.joints}}
+
+
+def gravity_fit(run: Run, j: int, arm: ArmModel) -> tuple[float | None, str, float, str]:
+    """Joint j's stiffness from its static test: (k N m/rad or None, method, friction
+    half-band rad, note).  method "gravity" when k is the gravity fit, "inertia" when the
+    joint carries too little gravity for it (the caller measures it from accelerations),
+    "" when there is none to report (the note says why)."""
+    pairs: dict[int, dict[int, tuple[float, np.ndarray]]] = {}
+    for t0, t1, side, which in run.test.holds:
+        use = (run.t >= t0) & (run.t <= t1)
+        if not use.any():
+            return None, "", math.nan, "the static test did not reach its holds"
+        e = float(np.mean(run.held[use, j] - run.measured[use, j]))
+        pairs.setdefault(which, {})[side] = (e, run.measured[use].mean(axis=0))
+    if any(len(p) < 2 for p in pairs.values()):
+        return None, "", math.nan, "the static test did not reach its holds"
+    sag, tau, band = [], [], []
+    for p in pairs.values():
+        (e_up, q_up), (e_down, q_down) = p[+1], p[-1]
+        sag.append((e_up + e_down) / 2.0)
+        band.append(abs(e_up - e_down) / 2.0)
+        tau.append(float(arm.gravity(np.vstack([q_up, q_down]))[:, j].mean()))
+    sag, tau = np.array(sag), np.array(tau)
+    friction = float(max(band))
+    if np.abs(tau).max() < GRAVITY_MIN:
+        return None, "inertia", friction, (f"no gravity torque ({np.abs(tau).max():.2g} N m "
+                                           "at the held poses)")
+    quantum = _quantum(run.measured[:, j])
+    if np.abs(sag).max() <= 2.0 * quantum:
+        return None, "", friction, (f"not identifiable: no sag under the model's "
+                                    f"{np.abs(tau).max():.3g} N m of gravity (the servo "
+                                    "lands on its goal: it is no spring)")
+    if np.abs(sag).min() < BAND_RATIO * friction:
+        return None, "inertia", friction, (f"gravity ({np.abs(tau).max():.2g} N m) within "
+                                           "its friction band")
+    k = float(tau @ sag / (sag @ sag))
+    if not k > 0:
+        return None, "", friction, (f"not identifiable: it sags against the model's "
+                                    "gravity torque")
+    return k, "gravity", friction, (f"sag {np.abs(sag).max():.4f} rad under "
+                                    f"{np.abs(tau).max():.3g} N m")
+
+
+def _quantum(x: np.ndarray) -> float:
+    """The smallest step between distinct values of ``x`` (rad): an encoder's
+    resolution; tiny for a simulation."""
+    steps = np.diff(np.unique(np.round(x, 12)))
+    return float(steps.min()) if steps.size else 0.0
+
+
+def inertia_fit(runs: list[Run], j: int, arm: ArmModel, rate_hz: float, *,
+                slow: float = 0.0) -> tuple[float | None, str]:
+    """Joint j's stiffness from the motions of ``runs`` (its slow levels): least squares
+    of ``M q'' + c`` (the model, at the measured states) on ``[e, e', -sign(q'), 1]``;
+    (k N m/rad or None, note with the fit's R^2)."""
+    dt = 1.0 / rate_hz
+    ys, xs = [], []
+    for run in runs:
+        if len(run.t) < 32:
+            continue
+        q = run.measured
+        qd = np.column_stack([savgol(q[:, i], dt, 1) for i in range(q.shape[1])])
+        qdd = np.column_stack([savgol(q[:, i], dt, 2) for i in range(q.shape[1])])
+        # the setpoint is held for a tick and changes at the sample: a filter symmetric
+        # about the sample sees the mean of the setpoints on either side (and of the
+        # velocity feed-forward sent with them), not the one held before it
+        mid = (run.held[:, j] + run.commanded[:, j]) / 2.0
+        e = savgol(mid - q[:, j], dt, 0)
+        vh = savgol(mid, dt, 1)
+        q0 = np.column_stack([savgol(q[:, i], dt, 0) for i in range(q.shape[1])])
+        ok = (np.isfinite(qd).all(axis=1) & np.isfinite(qdd).all(axis=1) & np.isfinite(e)
+              & np.isfinite(vh))
+        if ok.sum() < 16:
+            continue
+        tau = arm.rigid_torque(q0[ok], qd[ok], qdd[ok])[:, j]
+        speed = qd[ok, j]
+        keep = np.abs(speed) >= slow * np.abs(speed).max()
+        ys.append(tau[keep])
+        xs.append(np.column_stack([e[ok], vh[ok], speed, -np.sign(speed),
+                                   np.ones(ok.sum())])[keep])
+    if not ys:
+        return None, "not identifiable: no motion to fit"
+    y, X = np.concatenate(ys), np.vstack(xs)
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    fit = X @ coef
+    r2 = 1.0 - float(np.sum((y - fit) ** 2) / max(np.sum((y - y.mean()) ** 2), 1e-300))
+    k = float(coef[0])
+    if not (k > 0 and r2 >= MIN_R2):
+        return None, (f"not identifiable: the error does not follow the model's inertia "
+                      f"torque (R^2 {r2:.2f}, slope {k:.3g} N m/rad)")
+    return k, f"R^2 {r2:.3f} over {len(y)} ticks"
+
+
+def lag_of(run: Run, j: int) -> dict:
+    """Joint j's figures in one level run: the commanded peak velocity and acceleration,
+    the lag at the peak velocity (the error, beyond the one at rest at the same pose, over
+    the ticks within 5 % of that peak: rad and ms) and the worst |error| of any joint
+    (rad) and of j."""
+    traj = run.test.trajectory
+    v = traj(run.t, derivative=1)[:, j]
+    a = traj(run.t, derivative=2)[:, j]
+    err = run.held[:, j] - run.measured[:, j]
+    peak = float(np.abs(v).max()) if v.size else 0.0
+    near = np.abs(v) >= 0.95 * peak if peak > 0 else np.zeros(v.size, bool)
+    lag = float(np.median(np.abs(err[near] - np.median(err[np.abs(v) < 1e-9])
+                                 if (np.abs(v) < 1e-9).any() else err[near]))) \
+        if near.any() else math.nan
+    return {"level": run.test.level, "velocity": peak,
+            "acceleration": float(np.abs(a).max()) if a.size else 0.0,
+            "lag_rad": lag, "lag_ms": lag / peak * 1e3 if peak > 0 else math.nan,
+            "max_error": float(run.error[:, j].max()) if run.t.size else math.nan,
+            "max_error_any": float(run.error.max()) if run.t.size else math.nan,
+            "tracked": run.tracked, "fault": run.result.fault}
+
+
+def _round_up(x: float, digits: int = 2) -> float:
+    """``x`` rounded up to ``digits`` significant figures (as the decimal it reads)."""
+    if not x > 0:
+        return x
+    e = math.floor(math.log10(x)) - digits + 1
+    return float(f"{math.ceil(x / 10 ** e - 1e-9) * 10 ** e:.{digits}g}")
+
+
+def _round_down(x: float, digits: int = 3) -> float:
+    """``x`` rounded down to ``digits`` significant figures (as the decimal it reads)."""
+    if not x > 0:
+        return x
+    e = math.floor(math.log10(x)) - digits + 1
+    return float(f"{math.floor(x / 10 ** e + 1e-9) * 10 ** e:.{digits}g}")
+
+
+def recommend(robot: Robot, j: int, res: JointResult, sag_range: float | None,
+              sag_pose: float) -> dict:
+    """Joint j's recommended limits and tolerances from its results: the largest level
+    it tracked times its limits, a path tolerance of PATH_MARGIN x the worst error there
+    plus what the sag adds over the rest of its range, a goal tolerance of GOAL_MARGIN x
+    the worst static error over its range (the largest gravity sag plus the friction
+    band), each at least MIN_TOLERANCE and at most the loader's 10 rad."""
+    joint = robot.joints[j]
+    level = res.tracked_level
+    at = [x for x in res.levels if level is not None and x["level"] == level]
+    worst = at[0]["max_error"] if at else None
+    out: dict = {}
+    if level is not None:
+        out["max_velocity"] = _round_down(level * joint.max_velocity)
+        out["max_acceleration"] = _round_down(level * joint.max_acceleration)
+    extra = max(0.0, (sag_range or 0.0) - abs(sag_pose))
+    high = TOLERANCE_RANGE[1]
+    if worst is not None and math.isfinite(worst):
+        out["path_tolerance"] = min(high, max(MIN_TOLERANCE,
+                                              _round_up(PATH_MARGIN * worst + extra)))
+    static = max(sag_range or 0.0, abs(sag_pose)) + (res.friction_band or 0.0)
+    if math.isfinite(static):
+        out["goal_tolerance"] = min(high, max(MIN_TOLERANCE, _round_up(GOAL_MARGIN * static)))
+    return out
+
+
+def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = Envelope(),
+             mjcf=None, announce: Callable[[str], None] | None = None,
+             joints=None) -> Identification:
+    """Run the test motions on the open ``backend`` and measure every joint (or the
+    indices ``joints``); see the module docstring.  ``pose`` (J,) rad, default the MJCF's
+    initial keyframe.  A signal stops the test under way (the backend's stop policy, as
+    in any run) and the measurement ends there (``stopped="signal"``)."""
+    start = time.perf_counter()
+    arm = ArmModel(robot, mjcf)
+    pose = arm.initial_pose() if pose is None else np.asarray(pose, dtype=float)
+    if pose.shape != (robot.n_joints,) or not np.isfinite(pose).all():
+        raise InputError("not a pose of the robot", key="--pose", value=pose.tolist(),
+                         expected=f"{robot.n_joints} finite numbers of rad")
+    outside = np.flatnonzero((pose < robot.lower) | (pose > robot.upper))
+    if outside.size:
+        i = int(outside[0])
+        raise InputError(f"joint {robot.joint_names[i]!r} of the pose is outside its limits",
+                         key="--pose", value=float(pose[i]),
+                         expected=f"within [{robot.lower[i]:g}, {robot.upper[i]:g}] rad")
+    amp = amplitudes(robot, envelope.fraction)
+    which = range(robot.n_joints) if joints is None else list(joints)
+    say = announce or (lambda message: None)
+    model_k = arm.stiffness()
+    results = [JointResult(n, model_stiffness=float(model_k[i]) if model_k[i] > 0 else None)
+               for i, n in enumerate(robot.joint_names)]
+    runs: list[Run] = []
+    stopped, signum = "done", None
+    for j in which:
+        tests = test_motions(robot, pose, j, envelope)
+        mine: list[Run] = []
+        for test in tests:
+            report = check_trajectory(test.trajectory, robot.lower, robot.upper,
+                                      robot.max_velocity, robot.max_acceleration,
+                                      max_jerk=robot.max_jerk,
+                                      max_acceleration_jump=robot.max_acceleration_jump)
+            streamer = Streamer(backend, robot, start_tolerance=0.02)
+            result = streamer.run(test.trajectory, report)
+            run = Run.of(test, result)
+            runs.append(run)
+            mine.append(run)
+            say(f"{robot.joint_names[j]} {test.name}: "
+                + ("tracked" if run.tracked else f"{result.stopped}: {result.fault}")
+                + (f", worst error {run.error[:, j].max():.4f} rad" if run.t.size else ""))
+            if result.stopped == "signal":
+                stopped, signum = "signal", result.signal
+                break
+            if test.kind == "level" and not run.tracked:
+                break                     # the next level asks more: the series ends here
+        res = results[j]
+        static = [r for r in mine if r.test.kind == "static"]
+        levels = [r for r in mine if r.test.kind == "level"]
+        res.levels = [lag_of(r, j) for r in levels]
+        res.tracked_level = None
+        for r in levels:                  # the levels tracked in a row from the first
+            if not r.tracked:
+                break
+            res.tracked_level = r.test.level
+        if static and static[0].tracked:
+            k, method, band, note = gravity_fit(static[0], j, arm)
+            res.friction_band = band if math.isfinite(band) else None
+            if method == "inertia":
+                slow = [r for r in levels if r.test.level <= FIT_LEVEL and r.tracked]
+                k, fit_note = inertia_fit(slow or levels[:1], j, arm, backend.rate_hz,
+                                          slow=SLOW_FRACTION)
+                note = f"{note}; {fit_note}"
+                method = "inertia" if k is not None else None
+            res.stiffness, res.method, res.note = k, (method or None), note
+        elif static:
+            res.note = f"the static test did not finish: {static[0].result.fault}"
+        if stopped == "signal":
+            break
+    # recommendations, with the sag over each joint's whole range from the model
+    largest = arm.largest_gravity(robot)
+    at_pose = arm.gravity(pose)[0]
+    for j in which:
+        res = results[j]
+        k = res.stiffness
+        sag_range = largest[j] / k if k else None
+        sag_pose = at_pose[j] / k if k else 0.0
+        if not res.levels:
+            continue
+        res.recommended = recommend(robot, j, res, sag_range, sag_pose)
+    motion_s = float(sum(r.t[-1] if r.t.size else 0.0 for r in runs))
+    return Identification(results, pose, amp, envelope, runs, motion_s,
+                          time.perf_counter() - start, stopped, signum)

@@ -72,8 +72,11 @@ BAND_RATIO = 2.0
 #: The inertia fit leaves out the ticks below this fraction of the joint's peak speed,
 #: where friction turns over and is no step
 SLOW_FRACTION = 0.1
-#: The least R^2 of an inertia fit whose stiffness is reported
-MIN_R2 = 0.9
+#: The least R^2, and the largest relative standard error of the slope, of an inertia
+#: fit whose stiffness is reported (a spring read through a 4096-tick encoder fits with
+#: R^2 0.86-0.99; the first-order emulator's servo, no spring, with 0.1)
+MIN_R2 = 0.5
+MAX_RELATIVE_SE = 0.02
 #: Savitzky-Golay window (s) and polynomial order for the measured derivatives
 SG_WINDOW_S = 0.05
 SG_ORDER = 3
@@ -371,11 +374,13 @@ class Identification:
                 "joints": {r.name: r.to_dict() for r in self.joints}}
 
 
-def gravity_fit(run: Run, j: int, arm: ArmModel) -> tuple[float | None, str, float, str]:
+def gravity_fit(run: Run, j: int, arm: ArmModel,
+                model_k: float | None = None) -> tuple[float | None, str, float, str]:
     """Joint j's stiffness from its static test: (k N m/rad or None, method, friction
     half-band rad, note).  method "gravity" when k is the gravity fit, "inertia" when the
     joint carries too little gravity for it (the caller measures it from accelerations),
-    "" when there is none to report (the note says why)."""
+    "" when there is none to report (the note says why).  ``model_k``: the stiffness the
+    MJCF stands for, only to judge whether a spring would have sagged visibly."""
     pairs: dict[int, dict[int, tuple[float, np.ndarray]]] = {}
     for t0, t1, side, which in run.test.holds:
         use = (run.t >= t0) & (run.t <= t1)
@@ -398,9 +403,16 @@ def gravity_fit(run: Run, j: int, arm: ArmModel) -> tuple[float | None, str, flo
                                            "at the held poses)")
     quantum = _quantum(run.measured[:, j])
     if np.abs(sag).max() <= 2.0 * quantum:
-        return None, "", friction, (f"not identifiable: no sag under the model's "
-                                    f"{np.abs(tau).max():.3g} N m of gravity (the servo "
-                                    "lands on its goal: it is no spring)")
+        # no sag: where a spring of the model's own stiffness would sag measurably, the
+        # servo is no spring; else the gravity is too small for the encoder to see it
+        expected = np.abs(tau).max() / model_k if model_k and model_k > 0 else math.inf
+        if expected > 5.0 * quantum:
+            return None, "", friction, (f"not identifiable: no sag under the model's "
+                                        f"{np.abs(tau).max():.3g} N m of gravity (a spring "
+                                        f"of its {model_k:.3g} N m/rad would sag "
+                                        f"{expected:.4f} rad: the servo lands on its goal)")
+        return None, "inertia", friction, (f"gravity ({np.abs(tau).max():.2g} N m) below "
+                                           "the encoder's resolution")
     if np.abs(sag).min() < BAND_RATIO * friction:
         return None, "inertia", friction, (f"gravity ({np.abs(tau).max():.2g} N m) within "
                                            "its friction band")
@@ -456,10 +468,14 @@ def inertia_fit(runs: list[Run], j: int, arm: ArmModel, rate_hz: float, *,
     fit = X @ coef
     r2 = 1.0 - float(np.sum((y - fit) ** 2) / max(np.sum((y - y.mean()) ** 2), 1e-300))
     k = float(coef[0])
-    if not (k > 0 and r2 >= MIN_R2):
+    # the slope's standard error, relative
+    sigma2 = float(np.sum((y - fit) ** 2)) / max(1, len(y) - X.shape[1])
+    cov = np.linalg.pinv(X.T @ X)
+    rel = math.sqrt(max(sigma2 * cov[0, 0], 0.0)) / abs(k) if k else math.inf
+    if not (k > 0 and r2 >= MIN_R2 and rel <= MAX_RELATIVE_SE):
         return None, (f"not identifiable: the error does not follow the model's inertia "
-                      f"torque (R^2 {r2:.2f}, slope {k:.3g} N m/rad)")
-    return k, f"R^2 {r2:.3f} over {len(y)} ticks"
+                      f"torque (R^2 {r2:.2f}, slope {k:.3g} +- {rel:.0%} N m/rad)")
+    return k, f"R^2 {r2:.3f}, +-{rel:.1%} over {len(y)} ticks"
 
 
 def lag_of(run: Run, j: int) -> dict:
@@ -584,7 +600,7 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
                 break
             res.tracked_level = r.test.level
         if static and static[0].tracked:
-            k, method, band, note = gravity_fit(static[0], j, arm)
+            k, method, band, note = gravity_fit(static[0], j, arm, res.model_stiffness)
             res.friction_band = band if math.isfinite(band) else None
             if method == "inertia":
                 slow = [r for r in levels if r.test.level <= FIT_LEVEL and r.tracked]

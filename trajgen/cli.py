@@ -28,6 +28,7 @@ COMMAND_MODULES = [
     "trajgen.commands.live",
     "trajgen.commands.emulate",
     "trajgen.commands.teach",
+    "trajgen.commands.identify",
     "trajgen.commands.edit",
     "trajgen.commands.scan",
     "trajgen.commands.bus_budget",

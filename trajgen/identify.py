@@ -2,7 +2,7 @@
 and the largest velocity and acceleration it tracks within its path tolerance, from test
 motions streamed to any open backend (``trajgen identify``).
 
-The test motions (:func:`test_motions`) move one joint at a time about a ``pose`` (the
+The test motions (:func:`trials`) move one joint at a time about a ``pose`` (the
 others held there), inside an envelope: ``fraction`` of the joint's range, half each
 side (less where the pose is near a limit).  Each is a jerk-limited S-curve through rest
 waypoints (:func:`trajgen.timing.plan_times`), proven by the exact check against the
@@ -120,7 +120,7 @@ class Envelope:
 
 
 @dataclass(frozen=True)
-class TestMotion:
+class Trial:
     """One test motion of joint ``joint`` (index): ``kind`` "static" or "level",
     ``level`` its fraction of the limits, the trajectory (s from 0) and, for the static
     test, the hold windows (start, end) s over which the held error is averaged, with the
@@ -182,8 +182,8 @@ def _moves(robot: Robot, pose: np.ndarray, j: int, offsets, level: float,
     return timing.trajectory, np.asarray(timing.times, dtype=float)
 
 
-def test_motions(robot: Robot, pose: np.ndarray, j: int,
-                 envelope: Envelope) -> list[TestMotion]:
+def trials(robot: Robot, pose: np.ndarray, j: int,
+           envelope: Envelope) -> list[Trial]:
     """Joint j's test motions about ``pose`` (J,) rad (joint j at its :func:`centres`
     value, the others held at the pose): the static test, then one per level (see the
     module docstring)."""
@@ -199,10 +199,10 @@ def test_motions(robot: Robot, pose: np.ndarray, j: int,
     for (k, side, which) in ((1, +1, 0), (4, -1, 0), (6, -1, 1), (9, +1, 1)):
         t1 = float(times[k + 1])
         holds.append((t1 - HOLD_WINDOW * envelope.hold_s, t1, side, which))
-    out = [TestMotion(j, "static", envelope.levels[0], traj, tuple(holds))]
+    out = [Trial(j, "static", envelope.levels[0], traj, tuple(holds))]
     for level in envelope.levels:
         traj, _ = _moves(robot, pose, j, [0.0, a, -a, 0.0], level)
-        out.append(TestMotion(j, "level", level, traj))
+        out.append(Trial(j, "level", level, traj))
     return out
 
 
@@ -298,7 +298,7 @@ class Run:
     and measurements (N, J) rad, the setpoint each measurement was taken under, i.e. the
     one before it), and how it ended."""
 
-    test: TestMotion
+    test: Trial
     result: StreamResult
     t: np.ndarray
     commanded: np.ndarray
@@ -306,7 +306,7 @@ class Run:
     held: np.ndarray
 
     @classmethod
-    def of(cls, test: TestMotion, result: StreamResult) -> "Run":
+    def of(cls, test: Trial, result: StreamResult) -> "Run":
         rows = result.log.rows()
         use = np.flatnonzero(rows["phase"] == MOTION)
         use = use[np.isfinite(rows["measured"][use]).all(axis=1)]
@@ -517,41 +517,44 @@ def _round_down(x: float, digits: int = 3) -> float:
 
 
 def recommend(robot: Robot, j: int, res: JointResult, sag_range: float | None,
-              sag_pose: float) -> dict:
-    """Joint j's recommended limits and tolerances from its results: the largest level
-    it tracked times its limits, a path tolerance of PATH_MARGIN x the worst error there
-    plus what the sag adds over the rest of its range, a goal tolerance of GOAL_MARGIN x
-    the worst static error over its range (the largest gravity sag plus the friction
-    band), each at least MIN_TOLERANCE and at most the loader's 10 rad."""
+              sag_pose: float, path_tolerance: float | None = None) -> dict:
+    """Joint j's recommended limits and tolerances from its results.
+
+    The path tolerance a level needs is PATH_MARGIN x its worst error plus what the sag
+    adds over the rest of the joint's range (the model's largest gravity torque over
+    the range / the stiffness, less the sag at the test pose).  The limits are the
+    largest level tracked whose need fits the joint's path tolerance (``path_tolerance``,
+    default the robot's), times its limits, the tolerance kept; when none fits, the
+    largest level tracked and the tolerance it needs.  The goal tolerance: GOAL_MARGIN x
+    the worst static error over the range (largest sag plus the friction band), or the
+    robot's where that is looser.  Tolerances at least MIN_TOLERANCE, at most 10."""
     joint = robot.joints[j]
-    level = res.tracked_level
-    at = [x for x in res.levels if level is not None and x["level"] == level]
-    worst = at[0]["max_error"] if at else None
+    tol = joint.path_tolerance if path_tolerance is None else float(path_tolerance)
+    extra = max(0.0, (sag_range or 0.0) - abs(sag_pose))
+    need = {x["level"]: PATH_MARGIN * x["max_error"] + extra for x in res.levels
+            if x["tracked"] and math.isfinite(x["max_error"])}
+    tracked = [lv for lv in need if res.tracked_level is not None
+               and lv <= res.tracked_level]
+    high = TOLERANCE_RANGE[1]
     out: dict = {}
-    if level is not None:
+    if tracked:
+        fits = [lv for lv in tracked if need[lv] <= tol]
+        level = max(fits) if fits else max(tracked)
         out["max_velocity"] = _round_down(level * joint.max_velocity)
         out["max_acceleration"] = _round_down(level * joint.max_acceleration)
-    extra = max(0.0, (sag_range or 0.0) - abs(sag_pose))
-    high = TOLERANCE_RANGE[1]
-    if worst is not None and math.isfinite(worst):
-        out["path_tolerance"] = min(high, max(MIN_TOLERANCE,
-                                              _round_up(PATH_MARGIN * worst + extra)))
+        out["path_tolerance"] = (tol if fits else
+                                 min(high, max(MIN_TOLERANCE, _round_up(need[level]))))
+        out["level"] = level
     static = max(sag_range or 0.0, abs(sag_pose)) + (res.friction_band or 0.0)
     if math.isfinite(static):
-        out["goal_tolerance"] = min(high, max(MIN_TOLERANCE, _round_up(GOAL_MARGIN * static)))
+        out["goal_tolerance"] = max(joint.goal_tolerance, min(high, max(
+            MIN_TOLERANCE, _round_up(GOAL_MARGIN * static))))
     return out
 
 
-def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = Envelope(),
-             mjcf=None, announce: Callable[[str], None] | None = None,
-             joints=None) -> Identification:
-    """Run the test motions on the open ``backend`` and measure every joint (or the
-    indices ``joints``); see the module docstring.  ``pose`` (J,) rad, default the MJCF's
-    initial keyframe.  A signal stops the test under way (the backend's stop policy, as
-    in any run) and the measurement ends there (``stopped="signal"``)."""
-    start = time.perf_counter()
-    arm = ArmModel(robot, mjcf)
-    pose = arm.initial_pose() if pose is None else np.asarray(pose, dtype=float)
+def check_pose(robot: Robot, pose: np.ndarray) -> np.ndarray:
+    """``pose`` as (J,) rad inside the robot's limits, else an InputError at --pose."""
+    pose = np.asarray(pose, dtype=float)
     if pose.shape != (robot.n_joints,) or not np.isfinite(pose).all():
         raise InputError("not a pose of the robot", key="--pose", value=pose.tolist(),
                          expected=f"{robot.n_joints} finite numbers of rad")
@@ -561,6 +564,22 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
         raise InputError(f"joint {robot.joint_names[i]!r} of the pose is outside its limits",
                          key="--pose", value=float(pose[i]),
                          expected=f"within [{robot.lower[i]:g}, {robot.upper[i]:g}] rad")
+    return pose
+
+
+def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = Envelope(),
+             arm: ArmModel | None = None, announce: Callable[[str], None] | None = None,
+             joints=None, path_tolerance=None, goal_tolerance=None,
+             goal_time: float | None = None) -> Identification:
+    """Run the test motions on the open ``backend`` and measure every joint (or the
+    indices ``joints``); see the module docstring.  ``pose`` (J,) rad, default the MJCF's
+    initial keyframe; ``arm`` the robot's :class:`ArmModel` (default: read here);
+    path_tolerance, goal_tolerance, goal_time: the streamer's, default the robot's.  A
+    signal stops the test under way (the backend's stop policy, as in any run) and the
+    measurement ends there (``stopped="signal"``)."""
+    start = time.perf_counter()
+    arm = ArmModel(robot) if arm is None else arm
+    pose = check_pose(robot, arm.initial_pose() if pose is None else pose)
     amp = amplitudes(robot, envelope.fraction)
     which = range(robot.n_joints) if joints is None else list(joints)
     say = announce or (lambda message: None)
@@ -570,14 +589,16 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
     runs: list[Run] = []
     stopped, signum = "done", None
     for j in which:
-        tests = test_motions(robot, pose, j, envelope)
+        tests = trials(robot, pose, j, envelope)
         mine: list[Run] = []
         for test in tests:
             report = check_trajectory(test.trajectory, robot.lower, robot.upper,
                                       robot.max_velocity, robot.max_acceleration,
                                       max_jerk=robot.max_jerk,
                                       max_acceleration_jump=robot.max_acceleration_jump)
-            streamer = Streamer(backend, robot, start_tolerance=0.02)
+            streamer = Streamer(backend, robot, start_tolerance=0.02,
+                                path_tolerance=path_tolerance,
+                                goal_tolerance=goal_tolerance, goal_time=goal_time)
             result = streamer.run(test.trajectory, report)
             run = Run.of(test, result)
             runs.append(run)
@@ -623,7 +644,9 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
         sag_pose = at_pose[j] / k if k else 0.0
         if not res.levels:
             continue
-        res.recommended = recommend(robot, j, res, sag_range, sag_pose)
+        tol = None if path_tolerance is None else np.broadcast_to(
+            np.asarray(path_tolerance, dtype=float), (robot.n_joints,))[j]
+        res.recommended = recommend(robot, j, res, sag_range, sag_pose, tol)
     motion_s = float(sum(r.t[-1] if r.t.size else 0.0 for r in runs))
     return Identification(results, pose, amp, envelope, runs, motion_s,
                           time.perf_counter() - start, stopped, signum)

@@ -627,3 +627,57 @@ def check_model(robot: Robot) -> None:
         error.__dict__.update(exc.__dict__)
         error.args = exc.args
         raise error from None
+
+
+def render_robot(robot: Robot, path: str | Path, joints: dict[str, dict[str, float]], *,
+                 note: str = "") -> str:
+    """The text of ``robot``'s config (its file, read again: comments and layout kept)
+    to be written at ``path``, with each joint's keys in ``joints`` (``{joint: {key:
+    value}}``, numbers) set in its ``[[joints]]`` table and ``[model] mjcf`` made
+    relative to ``path``'s folder; ``note`` as comment lines first.  The one tomlkit
+    writer's helpers (:mod:`trajgen.tomlfile`) keep every value written as it was where
+    it reads back unchanged."""
+    import os
+
+    import tomlkit
+
+    from trajgen.tomlfile import set_item, set_number
+
+    if robot.path is None:
+        raise ConfigError("the robot was not read from a file, so its config cannot be "
+                          "written again", key="robot", value=robot.name,
+                          expected="a robot loaded with load_robot")
+    try:
+        doc = tomlkit.parse(Path(robot.path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read the robot config again ({exc})",
+                          file=robot.path) from None
+    path = Path(path)
+    if robot.mjcf is not None and "model" in doc and "mjcf" in doc["model"]:
+        relative = Path(os.path.relpath(Path(robot.mjcf).resolve(), path.resolve().parent))
+        if (path.resolve().parent / doc["model"]["mjcf"]).resolve() != Path(
+                robot.mjcf).resolve():
+            set_item(doc["model"], "mjcf", relative.as_posix())
+    tables = {str(t.get("name")): t for t in doc["joints"]}
+    for name, keys in joints.items():
+        table = tables[name]
+        for key, value in keys.items():
+            set_number(table, key, float(value))
+    text = tomlkit.dumps(doc)
+    if note:
+        text = "".join(f"# {line}\n" if line else "#\n" for line in note.splitlines()) \
+            + "\n" + text
+    return text
+
+
+def write_robot_text(path: str | Path, text: str) -> Path:
+    """Write a robot config's ``text`` at ``path`` (folders made); a ConfigError naming
+    the file when it cannot be written."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot write the robot config ({exc.strerror or exc})",
+                          file=path) from None
+    return path

@@ -23,8 +23,6 @@ A robot config lists the joints in order::
     max_jerk = 80.0                    # rad/s^3 (optional): checked on every segment;
                                        # at most MAX_JERK_PER_S x max_acceleration
     max_acceleration_jump = 2.0        # rad/s^2 (optional): the jump allowed at a knot
-    stiffness = 21.1                   # N m/rad (optional): the servo's position-loop
-                                       # stiffness, as `trajgen identify` measures it
 
 and, at the top level, ``goal_time = 1.0`` (s to settle within goal_tolerance).
 
@@ -85,8 +83,6 @@ LIMIT_RANGES = {"position": (0.0, 1e5), "max_velocity": (1e-6, 1e6),
 BAUD_RANGE = (9_600, 4_500_000)
 #: The path and goal tolerances a joint may have (rad or m): above 0, at most 10
 TOLERANCE_RANGE = (0.0, 10.0)
-#: The stiffness a joint's servo may have (N m/rad, N/m): above 0, at most 1e6
-STIFFNESS_RANGE = (0.0, 1e6)
 #: The goal times a robot may have (s)
 GOAL_TIME_RANGE = (0.0, 60.0)
 #: Defaults when a config does not give them: loose enough for the WidowX 250 on MuJoCo
@@ -151,8 +147,7 @@ class Joint:
     #: rad/s^2: the largest jump of acceleration allowed at a knot where the velocity is
     #: continuous (and at a start or stop from rest); None: not checked
     max_acceleration_jump: float | None = None
-    #: N m/rad (N/m for a prismatic joint): torque per rad of position error of its
-    #: servo's position loop, as ``trajgen identify`` measures it; None: not known
+    #: N m/rad: the servo's position-loop stiffness (None: not measured)
     stiffness: float | None = None
 
 
@@ -269,13 +264,9 @@ class Robot:
         return _optional_limits([j.max_acceleration_jump for j in self.joints])
 
     @property
-    def stiffness(self) -> np.ndarray | None:
-        """(J,) N m/rad, NaN for a joint without ``stiffness``; None when no joint has
-        one."""
-        values = [j.stiffness for j in self.joints]
-        if all(v is None for v in values):
-            return None
-        return np.array([np.nan if v is None else v for v in values], dtype=float)
+    def stiffness(self) -> np.ndarray:
+        """(J,) N m/rad: each joint's servo stiffness, NaN where the config gives none."""
+        return np.array([np.nan if j.stiffness is None else j.stiffness for j in self.joints])
 
     @property
     def path_tolerance(self) -> np.ndarray:
@@ -372,19 +363,6 @@ def check_tolerance(value: Any, *, file: Any = None, key: str | None = None) -> 
         raise error("not a tolerance" if number is None else "out of range", file=file,
                     key=key, value=value,
                     expected=f"a number of rad (m) > {low:g} and <= {high:g}")
-    return number
-
-
-def check_stiffness(value: Any, *, file: Any = None, key: str | None = None) -> float:
-    """A joint's servo stiffness: a number of N m/rad (N/m) in (0, 1e6], else a
-    ConfigError at ``key`` (an InputError without a file)."""
-    number = finite_number(value)
-    low, high = STIFFNESS_RANGE
-    if number is None or not low < number <= high:
-        error = ConfigError if file is not None else InputError
-        raise error("not a stiffness" if number is None else "out of range", file=file,
-                    key=key, value=value,
-                    expected=f"a positive finite number of N m/rad (N/m), at most {high:g}")
     return number
 
 
@@ -590,9 +568,8 @@ def load_robot(path: str | Path) -> Robot:
         jump = (check_limit(jt.number("max_acceleration_jump"), "max_acceleration_jump",
                             file=path, key=jt.key("max_acceleration_jump"))
                 if jt.has("max_acceleration_jump") else None)
-        stiffness = (check_stiffness(jt.data["stiffness"], file=path,
-                                     key=jt.key("stiffness"))
-                     if jt.has("stiffness") else None)
+        stiffness = (jt.number("stiffness", positive=True) if jt.has("stiffness")
+                     else None)
         joints.append(Joint(jname, lower, upper, vmax, amax, servo, *tolerances,
                             mjcf_joint=mjcf_joint, bus=jbus, max_jerk=jerk,
                             max_acceleration_jump=jump, stiffness=stiffness))

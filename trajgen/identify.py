@@ -121,7 +121,8 @@ class Envelope:
 
 @dataclass(frozen=True)
 class Trial:
-    """One test motion of joint ``joint`` (index): ``kind`` "static" or "level",
+    """One test motion of joint ``joint`` (index): ``kind`` "static", "level" or "fit"
+    (a level streamed without feed-forward, for the stiffness alone),
     ``level`` its fraction of the limits, the trajectory (s from 0) and, for the static
     test, the hold windows (start, end) s over which the held error is averaged, with the
     side each was approached from (+1 from below, -1 from above) and its pose's index."""
@@ -131,10 +132,12 @@ class Trial:
     level: float
     trajectory: PiecewiseCubic
     holds: tuple[tuple[float, float, int, int], ...] = ()
+    #: streamed with the backend's feed-forward (else with it off)
+    feedforward: bool = False
 
     @property
     def name(self) -> str:
-        return "static" if self.kind == "static" else f"level {self.level:g}"
+        return "static" if self.kind == "static" else f"{self.kind} {self.level:g}"
 
 
 #: The share of each joint's range kept clear of its limits by the test motions
@@ -182,11 +185,13 @@ def _moves(robot: Robot, pose: np.ndarray, j: int, offsets, level: float,
     return timing.trajectory, np.asarray(timing.times, dtype=float)
 
 
-def trials(robot: Robot, pose: np.ndarray, j: int,
-           envelope: Envelope) -> list[Trial]:
+def trials(robot: Robot, pose: np.ndarray, j: int, envelope: Envelope, *,
+           feedforward: bool = False) -> list[Trial]:
     """Joint j's test motions about ``pose`` (J,) rad (joint j at its :func:`centres`
     value, the others held at the pose): the static test, then one per level (see the
-    module docstring)."""
+    module docstring).  ``feedforward``: the backend feeds forward; then the levels run
+    with it (what the arm tracks is with feed-forward) and the stiffness is measured
+    without it, by the static test and a "fit" motion at each level up to FIT_LEVEL."""
     a = amplitudes(robot, envelope.fraction)[j]
     pose = np.array(pose, dtype=float)
     pose[j] = centres(robot, pose, envelope.fraction)[j]
@@ -200,9 +205,13 @@ def trials(robot: Robot, pose: np.ndarray, j: int,
         t1 = float(times[k + 1])
         holds.append((t1 - HOLD_WINDOW * envelope.hold_s, t1, side, which))
     out = [Trial(j, "static", envelope.levels[0], traj, tuple(holds))]
-    for level in envelope.levels:
-        traj, _ = _moves(robot, pose, j, [0.0, a, -a, 0.0], level)
-        out.append(Trial(j, "level", level, traj))
+    fit = [lv for lv in envelope.levels if lv <= FIT_LEVEL] or [envelope.levels[0]]
+    for kind, levels in ((("fit", fit), ("level", envelope.levels)) if feedforward
+                         else (("level", envelope.levels),)):
+        for level in levels:
+            traj, _ = _moves(robot, pose, j, [0.0, a, -a, 0.0], level)
+            out.append(Trial(j, kind, level, traj, feedforward=kind == "level"
+                             and feedforward))
     return out
 
 
@@ -362,6 +371,8 @@ class Identification:
     elapsed_s: float
     stopped: str = "done"
     signal: int | None = None
+    #: the levels ran with the backend's feed-forward
+    feedforward: bool = False
 
     def to_dict(self) -> dict:
         return {"pose": [float(x) for x in self.pose],
@@ -371,6 +382,7 @@ class Identification:
                              "hold_s": self.envelope.hold_s},
                 "tests": len(self.runs), "motion_s": self.motion_s,
                 "elapsed_s": self.elapsed_s, "stopped": self.stopped,
+                "feedforward": self.feedforward,
                 "joints": {r.name: r.to_dict() for r in self.joints}}
 
 
@@ -588,8 +600,9 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
                for i, n in enumerate(robot.joint_names)]
     runs: list[Run] = []
     stopped, signum = "done", None
+    feeds = getattr(backend, "feedforward", None) is not None
     for j in which:
-        tests = trials(robot, pose, j, envelope)
+        tests = trials(robot, pose, j, envelope, feedforward=feeds)
         mine: list[Run] = []
         for test in tests:
             report = check_trajectory(test.trajectory, robot.lower, robot.upper,
@@ -599,6 +612,8 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
             streamer = Streamer(backend, robot, start_tolerance=0.02,
                                 path_tolerance=path_tolerance,
                                 goal_tolerance=goal_tolerance, goal_time=goal_time)
+            if not test.feedforward and getattr(streamer, "feedforward", None) is not None:
+                streamer.feedforward = None     # the servo alone: its stiffness
             result = streamer.run(test.trajectory, report)
             run = Run.of(test, result)
             runs.append(run)
@@ -624,8 +639,9 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
             k, method, band, note = gravity_fit(static[0], j, arm, res.model_stiffness)
             res.friction_band = band if math.isfinite(band) else None
             if method == "inertia":
-                slow = [r for r in levels if r.test.level <= FIT_LEVEL and r.tracked]
-                k, fit_note = inertia_fit(slow or levels[:1], j, arm, backend.rate_hz,
+                pool = [r for r in mine if r.test.kind == "fit"] if feeds else levels
+                slow = [r for r in pool if r.test.level <= FIT_LEVEL and r.tracked]
+                k, fit_note = inertia_fit(slow or pool[:1], j, arm, backend.rate_hz,
                                           slow=SLOW_FRACTION)
                 note = f"{note}; {fit_note}"
                 method = "inertia" if k is not None else None
@@ -649,4 +665,4 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
         res.recommended = recommend(robot, j, res, sag_range, sag_pose, tol)
     motion_s = float(sum(r.t[-1] if r.t.size else 0.0 for r in runs))
     return Identification(results, pose, amp, envelope, runs, motion_s,
-                          time.perf_counter() - start, stopped, signum)
+                          time.perf_counter() - start, stopped, signum, feeds)

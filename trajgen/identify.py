@@ -47,12 +47,14 @@ import numpy as np
 from trajgen.backends.base import Backend
 from trajgen.check import check_trajectory
 from trajgen.errors import InputError
-from trajgen.log import MOTION
+from trajgen.log import MOTION, TickLog
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import DEFAULT_JERK_PER_S, TOLERANCE_RANGE, Robot
-from trajgen.stream import StreamResult, Streamer
+from trajgen.stream import StreamResult, StreamStats, Streamer
 from trajgen.timing import plan
 
+#: How a level the feed-forward refused (its torque beyond the servo's) is reported
+REFUSED = "feed-forward refused"
 #: The envelope's default: the test motions span this fraction of each joint's range
 DEFAULT_FRACTION = 0.2
 #: The default levels: fractions of each joint's max_velocity and max_acceleration
@@ -614,7 +616,15 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
                                 goal_tolerance=goal_tolerance, goal_time=goal_time)
             if not test.feedforward and getattr(streamer, "feedforward", None) is not None:
                 streamer.feedforward = None     # the servo alone: its stiffness
-            result = streamer.run(test.trajectory, report)
+            try:
+                result = streamer.run(test.trajectory, report)
+            except InputError as exc:
+                if not test.feedforward:
+                    raise
+                # the feed-forward refuses a motion whose torque is beyond the servo's
+                # before anything moves: that level is not one the arm can follow
+                result = StreamResult("fault", f"{REFUSED}: {exc}", StreamStats(),
+                                      TickLog(0, robot.joint_names, backend.rate_hz), None)
             run = Run.of(test, result)
             runs.append(run)
             mine.append(run)

@@ -32,8 +32,8 @@ from trajgen.commands.arguments import (add_backend_arguments, backend_options,
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
 from trajgen.errors import BackendError, InputError, TrajgenError
-from trajgen.identify import (DEFAULT_FRACTION, DEFAULT_HOLD_S, DEFAULT_LEVELS, Envelope,
-                              Identification, identify)
+from trajgen.identify import (DEFAULT_FRACTION, DEFAULT_HOLD_S, DEFAULT_LEVELS, REFUSED,
+                              Envelope, Identification, identify)
 from trajgen.robot import Robot, load_robot, render_robot, write_robot_text
 from trajgen.stream import Interrupted, StopSignals
 
@@ -42,7 +42,7 @@ HELP = ("measure each joint's servo stiffness, lag and the limits the arm tracks
         "motions; write a robot config with them")
 
 #: Faults of a test motion that are findings (the arm did not track): its series ends
-TRACKING_FAULTS = ("path tolerance", "goal tolerance")
+TRACKING_FAULTS = ("path tolerance", "goal tolerance", REFUSED)
 #: The robot config keys -o writes
 WRITTEN_KEYS = ("stiffness", "max_velocity", "max_acceleration", "path_tolerance",
                 "goal_tolerance")

@@ -531,7 +531,8 @@ def _round_down(x: float, digits: int = 3) -> float:
 
 
 def recommend(robot: Robot, j: int, res: JointResult, sag_range: float | None,
-              sag_pose: float, path_tolerance: float | None = None) -> dict:
+              sag_pose: float, path_tolerance: float | None = None, *,
+              feedforward: bool = False, goal_error: float | None = None) -> dict:
     """Joint j's recommended limits and tolerances from its results.
 
     The path tolerance a level needs is PATH_MARGIN x its worst error plus what the sag
@@ -541,10 +542,14 @@ def recommend(robot: Robot, j: int, res: JointResult, sag_range: float | None,
     default the robot's), times its limits, the tolerance kept; when none fits, the
     largest level tracked and the tolerance it needs.  The goal tolerance: GOAL_MARGIN x
     the worst static error over the range (largest sag plus the friction band), or the
-    robot's where that is looser.  Tolerances at least MIN_TOLERANCE, at most 10."""
+    robot's where that is looser.  Tolerances at least MIN_TOLERANCE, at most 10.
+
+    ``feedforward``: the levels ran with the backend's feed-forward, which holds gravity
+    itself: the sag adds nothing over the range, and the static error is the one
+    measured at the end of those motions (``goal_error``, rad) with the friction band."""
     joint = robot.joints[j]
     tol = joint.path_tolerance if path_tolerance is None else float(path_tolerance)
-    extra = max(0.0, (sag_range or 0.0) - abs(sag_pose))
+    extra = 0.0 if feedforward else max(0.0, (sag_range or 0.0) - abs(sag_pose))
     need = {x["level"]: PATH_MARGIN * x["max_error"] + extra for x in res.levels
             if x["tracked"] and math.isfinite(x["max_error"])}
     tracked = [lv for lv in need if res.tracked_level is not None
@@ -559,7 +564,8 @@ def recommend(robot: Robot, j: int, res: JointResult, sag_range: float | None,
         out["path_tolerance"] = (tol if fits else
                                  min(high, max(MIN_TOLERANCE, _round_up(need[level]))))
         out["level"] = level
-    static = max(sag_range or 0.0, abs(sag_pose)) + (res.friction_band or 0.0)
+    static = ((goal_error or 0.0) if feedforward else max(sag_range or 0.0, abs(sag_pose))) \
+        + (res.friction_band or 0.0)
     if math.isfinite(static):
         out["goal_tolerance"] = max(joint.goal_tolerance, min(high, max(
             MIN_TOLERANCE, _round_up(GOAL_MARGIN * static))))
@@ -672,7 +678,10 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
             continue
         tol = None if path_tolerance is None else np.broadcast_to(
             np.asarray(path_tolerance, dtype=float), (robot.n_joints,))[j]
-        res.recommended = recommend(robot, j, res, sag_range, sag_pose, tol)
+        ends = [float(r.result.goal_error[j]) for r in runs if r.test.joint == j
+                and r.test.kind == "level" and r.result.goal_error is not None]
+        res.recommended = recommend(robot, j, res, sag_range, sag_pose, tol,
+                                    feedforward=feeds, goal_error=max(ends, default=None))
     motion_s = float(sum(r.t[-1] if r.t.size else 0.0 for r in runs))
     return Identification(results, pose, amp, envelope, runs, motion_s,
                           time.perf_counter() - start, stopped, signum, feeds)

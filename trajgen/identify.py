@@ -609,42 +609,51 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
     runs: list[Run] = []
     stopped, signum = "done", None
     feeds = getattr(backend, "feedforward", None) is not None
+    planned = {j: trials(robot, pose, j, envelope, feedforward=feeds) for j in which}
+    # With feed-forward every joint's levels come first, from the pose the backend holds
+    # with it, then the motions without it: the offset is dropped once, not slewed back
+    # at the start of each joint's levels (which would show as lag)
+    order = ([t for j in which for t in planned[j] if t.feedforward]
+             + [t for j in which for t in planned[j] if not t.feedforward])
+    mine: dict[int, list[Run]] = {j: [] for j in which}
+    ended: set[int] = set()              # joints whose level series has ended
+    for test in order:
+        j = test.joint
+        if test.kind == "level" and j in ended:
+            continue
+        report = check_trajectory(test.trajectory, robot.lower, robot.upper,
+                                  robot.max_velocity, robot.max_acceleration,
+                                  max_jerk=robot.max_jerk,
+                                  max_acceleration_jump=robot.max_acceleration_jump)
+        streamer = Streamer(backend, robot, start_tolerance=0.02,
+                            path_tolerance=path_tolerance,
+                            goal_tolerance=goal_tolerance, goal_time=goal_time)
+        if not test.feedforward and getattr(streamer, "feedforward", None) is not None:
+            streamer.feedforward = None         # the servo alone: its stiffness
+        try:
+            result = streamer.run(test.trajectory, report)
+        except InputError as exc:
+            if not test.feedforward:
+                raise
+            # the feed-forward refuses a motion whose torque is beyond the servo's
+            # before anything moves: that level is not one the arm can follow
+            result = StreamResult("fault", f"{REFUSED}: {exc}", StreamStats(),
+                                  TickLog(0, robot.joint_names, backend.rate_hz), None)
+        run = Run.of(test, result)
+        runs.append(run)
+        mine[j].append(run)
+        say(f"{robot.joint_names[j]} {test.name}: "
+            + ("tracked" if run.tracked else f"{result.stopped}: {result.fault}")
+            + (f", worst error {run.error[:, j].max():.4f} rad" if run.t.size else ""))
+        if result.stopped == "signal":
+            stopped, signum = "signal", result.signal
+            break
+        if test.kind == "level" and not run.tracked:
+            ended.add(j)                  # the next level asks more: the series ends here
     for j in which:
-        tests = trials(robot, pose, j, envelope, feedforward=feeds)
-        mine: list[Run] = []
-        for test in tests:
-            report = check_trajectory(test.trajectory, robot.lower, robot.upper,
-                                      robot.max_velocity, robot.max_acceleration,
-                                      max_jerk=robot.max_jerk,
-                                      max_acceleration_jump=robot.max_acceleration_jump)
-            streamer = Streamer(backend, robot, start_tolerance=0.02,
-                                path_tolerance=path_tolerance,
-                                goal_tolerance=goal_tolerance, goal_time=goal_time)
-            if not test.feedforward and getattr(streamer, "feedforward", None) is not None:
-                streamer.feedforward = None     # the servo alone: its stiffness
-            try:
-                result = streamer.run(test.trajectory, report)
-            except InputError as exc:
-                if not test.feedforward:
-                    raise
-                # the feed-forward refuses a motion whose torque is beyond the servo's
-                # before anything moves: that level is not one the arm can follow
-                result = StreamResult("fault", f"{REFUSED}: {exc}", StreamStats(),
-                                      TickLog(0, robot.joint_names, backend.rate_hz), None)
-            run = Run.of(test, result)
-            runs.append(run)
-            mine.append(run)
-            say(f"{robot.joint_names[j]} {test.name}: "
-                + ("tracked" if run.tracked else f"{result.stopped}: {result.fault}")
-                + (f", worst error {run.error[:, j].max():.4f} rad" if run.t.size else ""))
-            if result.stopped == "signal":
-                stopped, signum = "signal", result.signal
-                break
-            if test.kind == "level" and not run.tracked:
-                break                     # the next level asks more: the series ends here
         res = results[j]
-        static = [r for r in mine if r.test.kind == "static"]
-        levels = [r for r in mine if r.test.kind == "level"]
+        static = [r for r in mine[j] if r.test.kind == "static"]
+        levels = [r for r in mine[j] if r.test.kind == "level"]
         res.levels = [lag_of(r, j) for r in levels]
         res.tracked_level = None
         for r in levels:                  # the levels tracked in a row from the first
@@ -655,7 +664,7 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
             k, method, band, note = gravity_fit(static[0], j, arm, res.model_stiffness)
             res.friction_band = band if math.isfinite(band) else None
             if method == "inertia":
-                pool = [r for r in mine if r.test.kind == "fit"] if feeds else levels
+                pool = [r for r in mine[j] if r.test.kind == "fit"] if feeds else levels
                 slow = [r for r in pool if r.test.level <= FIT_LEVEL and r.tracked]
                 k, fit_note = inertia_fit(slow or pool[:1], j, arm, backend.rate_hz,
                                           slow=SLOW_FRACTION)
@@ -664,8 +673,6 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
             res.stiffness, res.method, res.note = k, (method or None), note
         elif static:
             res.note = f"the static test did not finish: {static[0].result.fault}"
-        if stopped == "signal":
-            break
     # recommendations, with the sag over each joint's whole range from the model
     largest = arm.largest_gravity(robot)
     at_pose = arm.gravity(pose)[0]

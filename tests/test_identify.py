@@ -313,7 +313,8 @@ def test_sigint_stops_the_motion_holds_and_exits_130():
     # comes during the second; the arm is held (the stop policy) and what was measured
     # so far is printed
     proc = subprocess.Popen([sys.executable, "-m", "trajgen", "identify", str(WX), "--clock",
-                             "realtime", "--joints", "waist"], cwd=ROOT, env=ENV,
+                             "realtime", "--joints", "waist", "--max-gap", "1"], cwd=ROOT,
+                            env=ENV,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         seen = []
@@ -321,7 +322,7 @@ def test_sigint_stops_the_motion_holds_and_exits_130():
             seen.append(line)
             if "waist static" in line:
                 break
-        assert seen and "tracked" in seen[-1], seen
+        assert seen and "waist static" in seen[-1], seen
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)

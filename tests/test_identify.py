@@ -26,6 +26,8 @@ from trajgen.errors import ConfigError
 from trajgen.identify import ArmModel, Envelope, identify, inertia_fit, trials
 from trajgen.robot import load_robot
 
+from test_dynamixel_cli import WATCHDOG, emulate
+
 ROOT = Path(__file__).resolve().parents[1]
 WX = ROOT / "configs/robots/wx250s.toml"
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -281,31 +283,17 @@ def test_a_bus_is_not_moved_without_confirmation():
 
 
 def test_identify_through_trajgen_emulate_on_the_command_line(tmp_path):
-    env = ENV
-    proc = subprocess.Popen([sys.executable, "-m", "trajgen", "emulate", "--robot", str(WX),
-                             "--return-delay", "0", "--physics", "mujoco", "--clock",
-                             "lockstep"], cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        path = proc.stdout.readline().strip()
+    with emulate("--physics", "mujoco", "--clock", "lockstep") as (proc, path):
         out = _trajgen("identify", WX, "--backend", "dynamixel", "--port", path, "--clock",
                        "lockstep", "--yes", "--joints", "shoulder", "--levels", "0.25",
-                       "--hold", "1", "--option", "watchdog_ms=1000", "--json",
-                       "-o", tmp_path / "bus.toml")
-        assert out.returncode == 0, out.stderr
-        body = json.loads(out.stdout)
-        shoulder = body["joints"]["shoulder"]
-        assert shoulder["method"] == "gravity"
-        assert shoulder["stiffness"] == pytest.approx(42.2, rel=0.05)
-        assert load_robot(tmp_path / "bus.toml").joints[1].stiffness == pytest.approx(
-            shoulder["stiffness"], rel=1e-3)
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+                       "--hold", "1", *WATCHDOG, "--json", "-o", tmp_path / "bus.toml")
+    assert out.returncode == 0, out.stderr
+    body = json.loads(out.stdout)
+    shoulder = body["joints"]["shoulder"]
+    assert shoulder["method"] == "gravity"
+    assert shoulder["stiffness"] == pytest.approx(42.2, rel=0.05)
+    assert load_robot(tmp_path / "bus.toml").joints[1].stiffness == pytest.approx(
+        shoulder["stiffness"], rel=1e-3)
 
 
 def test_sigint_stops_the_motion_holds_and_exits_130():
@@ -334,3 +322,25 @@ def test_sigint_stops_the_motion_holds_and_exits_130():
     assert "Traceback" not in stderr and "interrupted by SIGINT" in stderr
     assert "waist level 0.25: signal" in stderr
     assert stdout.startswith("identify wx250s on mujoco: 2 test motions")
+
+
+def test_a_level_beyond_the_path_tolerance_ends_the_series_and_lowers_the_limits():
+    # the waist held to 0.025 rad: it trails by 0.016 rad at a quarter of its limits and
+    # by 0.030 at half; the half level faults (the arm held), the higher ones are not
+    # tried, and the recommendation is the quarter level's limits
+    robot = load_robot(WX)
+    with MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep") as arm:
+        tolerance = robot.path_tolerance
+        tolerance[0] = 0.025
+        result = identify(arm, robot, joints=[0], path_tolerance=tolerance)
+    waist = result.joints[0]
+    assert [x["level"] for x in waist.levels] == [0.25, 0.5]
+    assert [x["tracked"] for x in waist.levels] == [True, False]
+    assert waist.levels[1]["fault"].startswith("path tolerance: ")
+    assert waist.tracked_level == 0.25
+    rec = waist.recommended
+    assert rec["max_velocity"] == pytest.approx(0.25 * 3.14, rel=1e-2)
+    assert rec["max_acceleration"] == pytest.approx(0.25 * 8.0)
+    # 2 x its worst error at that level does not fit 0.025: the tolerance it needs
+    assert rec["path_tolerance"] >= 2 * waist.levels[0]["max_error"]
+    assert waist.stiffness == pytest.approx(21.1, rel=0.05)   # from the level it tracked

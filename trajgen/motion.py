@@ -63,6 +63,7 @@ from trajgen.timing import DEFAULT_HOLD, PLAN_KINDS, plan
 from trajgen.tomlfile import Table, shown_path, is_file, is_number, read_toml
 from trajgen.tomlfile import plain_item as _plain
 from trajgen.tomlfile import put_item as _put
+from trajgen.tomlfile import write_text
 from trajgen.tomlfile import set_item as _set
 from trajgen.tomlfile import set_number as _set_number
 
@@ -879,13 +880,7 @@ def write_motion_lines(path: Path, lines: list[str]) -> Path:
 def write_motion_text(path: Path, text: str) -> Path:
     """Write a motion file's ``text`` to ``path`` (folders made); ConfigError naming
     the file when it cannot be written."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot write the motion file ({exc.strerror or exc})",
-                          file=path) from None
-    return path
+    return write_text(path, text, "the motion file")
 
 
 def _rebuilds(traj: PiecewiseCubic, kind: str, ends: str, tension: float,

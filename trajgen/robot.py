@@ -66,7 +66,7 @@ import numpy as np
 
 from trajgen.bounds import check_rate, finite_number
 from trajgen.errors import BackendError, ConfigError, InputError
-from trajgen.tomlfile import Table, read_toml, resolve_path
+from trajgen.tomlfile import Table, read_toml, resolve_path, write_text
 
 #: Ticks a servo position can take: Extended Position mode's goal range, +-1,048,575
 #: (trajgen.backends.dynamixel.tables.EXTENDED_LIMIT; not imported, as the backend
@@ -650,11 +650,4 @@ def render_robot(robot: Robot, path: str | Path, joints: dict[str, dict[str, flo
 def write_robot_text(path: str | Path, text: str) -> Path:
     """Write a robot config's ``text`` at ``path`` (folders made); a ConfigError naming
     the file when it cannot be written."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot write the robot config ({exc.strerror or exc})",
-                          file=path) from None
-    return path
+    return write_text(path, text, "the robot config")

@@ -180,6 +180,19 @@ class Table:
 # Each keeps the item already in the document (its comment, its spelling) where it says
 # the value meant, so a file written back keeps its comments and layout.
 
+def write_text(path: str | Path, text: str, what: str) -> Path:
+    """Write ``text`` to ``path`` (folders made): the one writer of trajgen's TOML files;
+    a ConfigError naming the file when it cannot be written (``what``: "the motion file",
+    "the robot config")."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot write {what} ({exc.strerror or exc})", file=path) from None
+    return path
+
+
 def plain_item(item):
     """A tomlkit item as the plain Python value it holds (a plain value as itself)."""
     return item.unwrap() if hasattr(item, "unwrap") else item

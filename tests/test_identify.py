@@ -308,9 +308,9 @@ def test_sigint_stops_the_motion_holds_and_exits_130():
         seen = []
         for line in proc.stderr:
             seen.append(line)
-            if "waist static" in line:
-                break
-        assert seen and "waist static" in seen[-1], seen
+            if line.startswith("trajgen: waist "):
+                break                       # the first test motion has ended
+        assert seen and seen[-1].startswith("trajgen: waist "), seen
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
@@ -320,18 +320,22 @@ def test_sigint_stops_the_motion_holds_and_exits_130():
             proc.wait()
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "interrupted by SIGINT" in stderr
-    assert "waist level 0.25: signal" in stderr
+    assert re.search(r"^trajgen: waist \w+ [\d.]+: signal", stderr, re.M), stderr
     assert stdout.startswith("identify wx250s on mujoco: 2 test motions")
 
 
 def test_a_level_beyond_the_path_tolerance_ends_the_series_and_lowers_the_limits():
-    # the waist held to 0.025 rad: it trails by 0.016 rad at a quarter of its limits and
-    # by 0.030 at half; the half level faults (the arm held), the higher ones are not
-    # tried, and the recommendation is the quarter level's limits
+    # the waist held to a path tolerance between its worst errors at a quarter and at
+    # half its limits (measured first, with or without feed-forward alike): the half
+    # level faults (the arm held), the higher ones are not tried, and the recommendation
+    # is the quarter level's limits
     robot = load_robot(WX)
     with MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep") as arm:
+        first = identify(arm, robot, joints=[0], envelope=Envelope(levels=(0.25, 0.5)))
+        e1, e2 = (x["max_error"] for x in first.joints[0].levels)
+        assert e1 < e2
         tolerance = robot.path_tolerance
-        tolerance[0] = 0.025
+        tolerance[0] = (e1 + e2) / 2
         result = identify(arm, robot, joints=[0], path_tolerance=tolerance)
     waist = result.joints[0]
     assert [x["level"] for x in waist.levels] == [0.25, 0.5]
@@ -341,6 +345,6 @@ def test_a_level_beyond_the_path_tolerance_ends_the_series_and_lowers_the_limits
     rec = waist.recommended
     assert rec["max_velocity"] == pytest.approx(0.25 * 3.14, rel=1e-2)
     assert rec["max_acceleration"] == pytest.approx(0.25 * 8.0)
-    # 2 x its worst error at that level does not fit 0.025: the tolerance it needs
+    # 2 x its worst error at that level does not fit the tolerance: the one it needs
     assert rec["path_tolerance"] >= 2 * waist.levels[0]["max_error"]
-    assert waist.stiffness == pytest.approx(21.1, rel=0.05)   # from the level it tracked
+    assert waist.stiffness == pytest.approx(21.1, rel=0.05)

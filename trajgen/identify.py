@@ -55,6 +55,8 @@ from trajgen.timing import plan
 
 #: How a level the feed-forward refused (its torque beyond the servo's) is reported
 REFUSED = "feed-forward refused"
+#: s the pose is held with the feed-forward before the levels (see :func:`identify`)
+LIFT_S = 1.0
 #: The envelope's default: the test motions span this fraction of each joint's range
 DEFAULT_FRACTION = 0.2
 #: The default levels: fractions of each joint's max_velocity and max_acceleration
@@ -139,7 +141,7 @@ class Trial:
 
     @property
     def name(self) -> str:
-        return "static" if self.kind == "static" else f"{self.kind} {self.level:g}"
+        return self.kind if self.kind in ("static", "lift") else f"{self.kind} {self.level:g}"
 
 
 #: The share of each joint's range kept clear of its limits by the test motions
@@ -615,6 +617,14 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
     # at the start of each joint's levels (which would show as lag)
     order = ([t for j in which for t in planned[j] if t.feedforward]
              + [t for j in which for t in planned[j] if not t.feedforward])
+    if feeds:
+        # first the pose held LIFT_S with the feed-forward, not measured: an arm held
+        # without it (sagged, as after an earlier identify) is lifted onto the plan
+        # before the first level, whose lag would show the lift
+        hold = PiecewiseCubic.from_hermite([0.0, LIFT_S], np.vstack([pose, pose]),
+                                           np.zeros((2, robot.n_joints)),
+                                           joint_names=robot.joint_names)
+        order.insert(0, Trial(which[0], "lift", 0.0, hold, feedforward=True))
     mine: dict[int, list[Run]] = {j: [] for j in which}
     ended: set[int] = set()              # joints whose level series has ended
     for test in order:
@@ -645,6 +655,9 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
         say(f"{robot.joint_names[j]} {test.name}: "
             + ("tracked" if run.tracked else f"{result.stopped}: {result.fault}")
             + (f", worst error {run.error[:, j].max():.4f} rad" if run.t.size else ""))
+        if test.kind == "lift":
+            runs.pop()
+            mine[j].pop()
         if result.stopped == "signal":
             stopped, signum = "signal", result.signal
             break

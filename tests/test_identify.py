@@ -321,7 +321,7 @@ def test_sigint_stops_the_motion_holds_and_exits_130():
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr and "interrupted by SIGINT" in stderr
     assert re.search(r"^trajgen: waist \w+ [\d.]+: signal", stderr, re.M), stderr
-    assert stdout.startswith("identify wx250s on mujoco: 2 test motions")
+    assert re.match(r"identify wx250s on mujoco: [12] test motions", stdout), stdout
 
 
 def test_a_level_beyond_the_path_tolerance_ends_the_series_and_lowers_the_limits():

@@ -325,18 +325,20 @@ def test_sigint_stops_the_motion_holds_and_exits_130():
 
 
 def test_a_level_beyond_the_path_tolerance_ends_the_series_and_lowers_the_limits():
-    # the waist held to a path tolerance between its worst errors at a quarter and at
-    # half its limits (measured first, with or without feed-forward alike): the half
-    # level faults (the arm held), the higher ones are not tried, and the recommendation
-    # is the quarter level's limits
+    # the waist, the servo alone (no feed-forward, where the backend has one), held to a
+    # path tolerance between its worst errors at a quarter and at half its limits
+    # (measured first): the half level faults (the arm held), the higher ones are not
+    # tried, and the recommendation is the quarter level's limits
     robot = load_robot(WX)
-    with MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep") as arm:
+    alone = {"feedforward": False} if "feedforward" in MujocoBackend.options else {}
+    with MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep", **alone) as arm:
         first = identify(arm, robot, joints=[0], envelope=Envelope(levels=(0.25, 0.5)))
         e1, e2 = (x["max_error"] for x in first.joints[0].levels)
         assert e1 < e2
         tolerance = robot.path_tolerance
         tolerance[0] = (e1 + e2) / 2
         result = identify(arm, robot, joints=[0], path_tolerance=tolerance)
+    assert not result.feedforward
     waist = result.joints[0]
     assert [x["level"] for x in waist.levels] == [0.25, 0.5]
     assert [x["tracked"] for x in waist.levels] == [True, False]

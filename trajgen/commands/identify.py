@@ -33,7 +33,8 @@ from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
 from trajgen.errors import BackendError, InputError, TrajgenError
 from trajgen.identify import (DEFAULT_FRACTION, DEFAULT_HOLD_S, DEFAULT_LEVELS, REFUSED,
-                              Envelope, Identification, identify)
+                              ArmModel, Envelope, Identification, amplitudes, check_pose,
+                              identify)
 from trajgen.robot import Robot, load_robot, render_robot, write_robot_text
 from trajgen.stream import Interrupted, StopSignals
 
@@ -240,14 +241,9 @@ def _run(args: argparse.Namespace, stop: StopSignals, made: dict) -> int:
                              value=str(args.output), expected="a path ending in .toml")
         output = check_outputs({"--output": args.output},
                                inputs=command_inputs(robot=robot))["--output"]
-    from trajgen.identify import ArmModel, amplitudes
-
     arm = ArmModel(robot)            # the model is read before anything opens
     if pose is not None:
-        pose = np.array(pose)
-        from trajgen.identify import check_pose
-
-        check_pose(robot, pose)
+        pose = check_pose(robot, np.array(pose))
     _confirm(args, robot, amplitudes(robot, envelope.fraction))
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
     try:

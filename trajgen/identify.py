@@ -4,17 +4,19 @@ motions streamed to any open backend (``trajgen identify``).
 
 The test motions (:func:`trials`) move one joint at a time about a ``pose`` (the
 others held there), inside an envelope: ``fraction`` of the joint's range, half each
-side (less where the pose is near a limit).  Each is a jerk-limited S-curve through rest
-waypoints (:func:`trajgen.timing.plan_times`), proven by the exact check against the
-robot's own limits and streamed by the :class:`~trajgen.stream.Streamer` like any run:
+side (moved inwards near a limit).  Each stops at its waypoints
+(:func:`trajgen.timing.plan`), is proven by the exact check against the robot's own
+limits and is streamed by the :class:`~trajgen.stream.Streamer` like any run:
 
-* ``static``: at the slowest level, to +A/2 from below, held; to +A and back to +A/2
+* ``static``: an S-curve at the slowest level, to +A/2 from below, held; to +A and back to +A/2
   from above, held; to -A/2 from above, held; to -A and back to -A/2 from below, held;
   back to the pose.  Each pose held from both sides, so the friction band cancels in the
   mean of the two errors.
 * ``level L`` for each level L (fractions of the joint's ``max_velocity`` and
   ``max_acceleration``, stepped up; the first one the arm does not track within its path
-  tolerance ends the joint's series): pose -> +A -> -A -> pose.
+  tolerance ends the joint's series): pose -> +A -> -A -> pose, with the profile trajgen
+  plans the robot's own moves with (live, move-to-start, untimed waypoints): at the full
+  acceleration up to the velocity limit, or the robot's S-curve where it bounds jerk.
 
 A position servo holds ``tau = k (setpoint - measured)``, ``k`` its stiffness (N m/rad;
 in MuJoCo ``kp * gear^2`` of each position actuator on the joint, summed).  What ``k``
@@ -55,6 +57,9 @@ from trajgen.timing import plan
 
 #: How a level the feed-forward refused (its torque beyond the servo's) is reported
 REFUSED = "feed-forward refused"
+#: The levels' profile: True, S-curves (acceleration ramped in 0.1 s); False, the one
+#: trajgen plans the robot's own moves with (see :func:`_levelled`)
+SMOOTH_LEVELS = False
 #: s the pose is held with the feed-forward before the levels (see :func:`identify`)
 LIFT_S = 1.0
 #: The envelope's default: the test motions span this fraction of each joint's range
@@ -165,10 +170,18 @@ def centres(robot: Robot, pose: np.ndarray, fraction: float) -> np.ndarray:
     return np.clip(pose, robot.lower + room, robot.upper - room)
 
 
-def _levelled(robot: Robot, level: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(vmax, amax, jerk) (J,) of a level: the limits times ``level``; the jerk ramps the
-    acceleration in 0.1 s (DEFAULT_JERK_PER_S), or the robot's max_jerk times level."""
+def _levelled(robot: Robot, level: float,
+              smooth: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(vmax, amax, jerk) (J,) of a level: the limits times ``level``.  ``smooth``: an
+    S-curve whose acceleration ramps in 0.1 s (DEFAULT_JERK_PER_S, or the robot's
+    max_jerk times level where lower); else the profile trajgen plans for this robot's
+    own moves (move-to-start, live, untimed waypoints): its planning jerk times level,
+    or None, accelerate / cruise / decelerate at the full acceleration, the hardest on
+    the servo."""
     vmax, amax = level * robot.max_velocity, level * robot.max_acceleration
+    if not smooth:
+        planning = robot.planning_jerk
+        return vmax, amax, None if planning is None else level * planning
     jerk = DEFAULT_JERK_PER_S * amax
     if robot.max_jerk is not None:
         jerk = np.minimum(jerk, np.where(np.isfinite(robot.max_jerk),
@@ -177,12 +190,12 @@ def _levelled(robot: Robot, level: float) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 def _moves(robot: Robot, pose: np.ndarray, j: int, offsets, level: float,
-           hold: float | None = None):
-    """The S-curve through pose + offsets[k] on joint j (the others at the pose), at
-    ``level``: (trajectory, waypoint times)."""
+           hold: float | None = None, smooth: bool = True):
+    """The motion through pose + offsets[k] on joint j (the others at the pose), stopping
+    at each, at ``level`` (see :func:`_levelled`): (trajectory, waypoint times)."""
     points = np.repeat(pose[None, :], len(offsets), axis=0)
     points[:, j] += np.asarray(offsets, dtype=float)
-    vmax, amax, jerk = _levelled(robot, level)
+    vmax, amax, jerk = _levelled(robot, level, smooth)
     kwargs = {} if hold is None else {"hold": hold}
     timing = plan(points, vmax, amax, kind="hermite", max_jerk=jerk,
                   joint_names=robot.joint_names, **kwargs)
@@ -213,7 +226,7 @@ def trials(robot: Robot, pose: np.ndarray, j: int, envelope: Envelope, *,
     for kind, levels in ((("fit", fit), ("level", envelope.levels)) if feedforward
                          else (("level", envelope.levels),)):
         for level in levels:
-            traj, _ = _moves(robot, pose, j, [0.0, a, -a, 0.0], level)
+            traj, _ = _moves(robot, pose, j, [0.0, a, -a, 0.0], level, smooth=SMOOTH_LEVELS)
             out.append(Trial(j, kind, level, traj, feedforward=kind == "level"
                              and feedforward))
     return out

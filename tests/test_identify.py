@@ -345,8 +345,9 @@ def test_a_level_beyond_the_path_tolerance_ends_the_series_and_lowers_the_limits
     assert waist.levels[1]["fault"].startswith("path tolerance: ")
     assert waist.tracked_level == 0.25
     rec = waist.recommended
-    assert rec["max_velocity"] == pytest.approx(0.25 * 3.14, rel=1e-2)
-    assert rec["max_acceleration"] == pytest.approx(0.25 * 8.0)
+    assert rec["max_velocity"] == pytest.approx(0.25 * robot.max_velocity[0], rel=1e-2)
+    assert rec["max_acceleration"] == pytest.approx(0.25 * robot.max_acceleration[0],
+                                                    rel=1e-2)
     # 2 x its worst error at that level does not fit the tolerance: the one it needs
     assert rec["path_tolerance"] >= 2 * waist.levels[0]["max_error"]
     assert waist.stiffness == pytest.approx(21.1, rel=0.05)

@@ -526,7 +526,7 @@ RUN_FLAGS = [
     ("video-no-suffix", ["--video", "OUT/run"], ["video"]),
     ("plot-unknown-format", ["--plot", "OUT/run.xyz"], ["--plot"]),
     ("log-unknown-format", ["--log", "OUT/run.xyz"], ["--log"]),
-    ("speed-on-timed", ["--speed", "0.5"], ["speed"]),
+    ("speed-on-timed-above-1", ["--speed", "1.5"], ["speed"]),
     ("rate-1e-9", ["--rate", "1e-9"], ["--rate"]),
     ("rate-1e7", ["--rate", "1e7"], ["--rate"]),
     ("unknown-flag", ["--bogus"], ["--bogus"]),

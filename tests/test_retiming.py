@@ -233,9 +233,59 @@ def test_untimed_waypoint_outside_joint_limits_exits_2(tmp_path, capsys):
     assert "outside the joint limits of elbow" in err and "positions[1][2]" in err
 
 
-def test_speed_with_timed_keyframes_is_rejected(tmp_path, capsys):
-    assert main(["check", str(write(tmp_path, FAST)), "--speed", "0.5"]) == 2
-    assert "speed" in capsys.readouterr().err
+@pytest.mark.parametrize("name", ["wave_hello", "wave_overshoot", "pick_and_place",
+                                  "c2_reach", "bimanual_mirror"])
+def test_speed_stretches_a_timed_motion_exactly(name):
+    """--speed S on timed keyframes: the same path, every time from the first times 1 / S:
+    positions equal at the stretched times, velocities x S, accelerations x S^2, and the
+    curve is timing.stretch's, coefficient by coefficient."""
+    path = ROOT / "configs" / "motions" / f"{name}.toml"
+    full, slow = load_motion(path), load_motion(path, speed=0.4)
+    assert full.time_speed is None and slow.time_speed == 0.4 and slow.timed
+    f = 1 / 0.4
+    t0 = full.times[0]
+    np.testing.assert_array_equal(slow.times, t0 + (full.times - t0) * f)
+    assert slow.trajectory.duration == pytest.approx(full.trajectory.duration * f, rel=1e-15)
+    ref = trajgen.timing.stretch(full.trajectory, f)
+    np.testing.assert_array_equal(slow.trajectory.coeffs, ref.coeffs)
+    ts = np.linspace(0.0, full.trajectory.duration, 97)
+    for d, power in ((0, 0), (1, 1), (2, 2)):
+        np.testing.assert_allclose(slow.trajectory(t0 + (ts - t0) * f, derivative=d)
+                                   * f ** power, full.trajectory(ts, derivative=d),
+                                   rtol=1e-12, atol=1e-12)
+    if full.velocities is not None:
+        np.testing.assert_allclose(slow.velocities * f, full.velocities, rtol=1e-15)
+
+
+def test_speed_on_the_command_line_slows_a_timed_motion(tmp_path, capsys):
+    path = write(tmp_path, FAST)
+    assert main(["check", str(path), "--json"]) == 1        # too fast for the elbow
+    fast = json.loads(capsys.readouterr().out)
+    assert any(v["kind"] == "acceleration" for v in fast["violations"])
+    assert main(["check", str(path), "--speed", "0.3", "--json"]) == 1   # brackets remain
+    slow = json.loads(capsys.readouterr().out)
+    assert not [v for v in slow["violations"] if v["kind"] in ("velocity", "acceleration")]
+    out = tmp_path / "slow.toml"                # the stretch is a file: its times written
+    assert main(["check", str(path), "--speed", "0.3", "--repair", "--write", str(out)]) == 0
+    capsys.readouterr()
+    written = load_motion(out)
+    np.testing.assert_allclose(written.times, [0.0, 1.0, 5 / 3, 20 / 3, 10.0], rtol=1e-12)
+    assert main(["check", str(out)]) == 0
+
+
+@pytest.mark.parametrize("speed, needle", [("0", "(0, 1]"), ("1.5", "(0, 1]"),
+                                           ("nan", "(0, 1]"), ("1e-9", "one day")])
+def test_a_bad_speed_on_a_timed_motion_is_one_line_exit_2(tmp_path, capsys, speed, needle):
+    assert main(["check", str(write(tmp_path, FAST)), "--speed", speed]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--speed" in err and needle in err
+
+
+def test_the_files_speed_key_still_only_times_untimed_keyframes(tmp_path, capsys):
+    path = write(tmp_path, FAST.replace('units = "deg"', 'units = "deg"\nspeed = 0.5'))
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "speed" in err and "--speed" in err and str(path) in err
 
 
 # ------------------------------------------------------------------ CLI

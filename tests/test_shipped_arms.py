@@ -36,6 +36,7 @@ SHIPPED = {
     "koch_v1_1": "koch_pick.toml",
     "open_manipulator_x": "omx_wave.toml",
     "aloha_vx300s": "bimanual_mirror.toml",
+    "wx250s_smooth": "c2_reach.toml",         # the WidowX with jerk limits: a c2 motion
 }
 #: A Bus Watchdog a loaded machine's pauses do not fire (the default is 100 ms): these
 #: tests are of tracking, not of the watchdog
@@ -100,7 +101,7 @@ def test_the_mjcf_has_the_tool_site_and_a_home_keyframe_without_contacts(name):
         assert {"left/tool_tip", "right/tool_tip"} <= set(sites)
     keys = [model.key(i).name for i in range(model.nkey)]
     data = mujoco.MjData(model)
-    if name != "wx250s":            # wx250s.xml (kept as it was) starts at qpos0
+    if name not in ("wx250s", "wx250s_smooth"):   # wx250s.xml (kept as it was) starts at qpos0
         assert "home" in keys
         mujoco.mj_resetDataKeyframe(model, data, keys.index("home"))
     mujoco.mj_forward(model, data)
@@ -149,7 +150,7 @@ def test_each_joint_has_a_servo_position_actuator_and_feed_forward(name):
 @pytest.mark.parametrize("name", SHIPPED)
 def test_the_mjcf_declares_the_p_gain_and_kp_scales_with_stall_torque(name):
     robot, model = _model(name)
-    if name != "wx250s":       # wx250s.xml gains its numeric on the MuJoCo backend's branch
+    if name not in ("wx250s", "wx250s_smooth"):   # wx250s.xml gains its numeric on the MuJoCo backend's branch
         assert model.numeric("trajgen_position_p_gain").data[0] == 800
     for joint, mj in zip(robot.joints, robot.mjcf_joint_names):
         jid = model.joint(mj).id

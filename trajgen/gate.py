@@ -307,7 +307,7 @@ def _hints(motion: Motion, report: CheckReport, tolerance: float) -> list[str]:
         other = "deg" if motion.units == "rad" else "rad"
         try:
             again = load_motion(motion.path, motion.robot, units=other,
-                                speed=None if motion.timed else motion.speed,
+                                speed=motion.time_speed if motion.timed else motion.speed,
                                 data=motion.data)
         except TrajgenError:
             again = None

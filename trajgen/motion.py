@@ -59,8 +59,9 @@ from trajgen.splines import ENDS, SPLINE_KINDS, repeats_first
 from trajgen.splines import build as build_spline
 from trajgen.splines import hermite
 from trajgen.retiming import Retiming, retime
-from trajgen.timing import DEFAULT_HOLD, PLAN_KINDS, plan
+from trajgen.timing import DEFAULT_HOLD, PLAN_KINDS, plan, stretch
 from trajgen.tomlfile import Table, shown_path, is_file, is_number, read_toml
+from trajgen.validate import real_number
 
 UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 #: one turn in each of the UNITS (exact in deg)
@@ -99,6 +100,9 @@ class Motion:
     velocities_out: np.ndarray | None = None
     #: the file's content when it was given as data (load_motion(data=...)), not read
     data: dict | None = None
+    #: the speed factor a timed motion is played at (its times stretched by 1 /
+    #: time_speed, load_motion(speed=...), ``--speed``); None: at the file's times
+    time_speed: float | None = None
 
     @property
     def timed(self) -> bool:
@@ -185,8 +189,10 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
     """Read, validate and plan a motion file.
 
     robot: a :class:`Robot` or a config path that overrides the file's ``robot`` key.
-    speed: for keyframes without times, the speed factor in (0, 1] (overrides the
-    file's ``speed`` key; default 1).  units: "rad" or "deg", overriding the file's
+    speed: the speed factor in (0, 1]: for keyframes without times, the timing's
+    (overrides the file's ``speed`` key; default 1); for timed keyframes, every time
+    from the first stretched by 1 / speed, the same path exactly that much slower
+    (``Motion.time_speed``).  units: "rad" or "deg", overriding the file's
     ``units`` (to ask what the file would mean in the other unit).  data: the file's
     content as TOML reads it (:func:`motion_data`), instead of the file at ``path``: a
     document not saved yet, checked as the file it will be (its robot is found from
@@ -272,11 +278,12 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
             _untimed(top, path, robot, kind, ends, tension, playback, cycles, pos, vel,
                      speed, units, held), description=description, data=data)
     if speed is not None:          # the argument's error, not the file's (file=None)
-        raise ConfigError("a speed factor only times keyframes without times", key="speed",
-                          value=speed, expected="no speed with timed keyframes")
+        speed = real_number(speed, "speed", low=0.0, high=1.0, open_low=True,
+                            expected="a speed factor in (0, 1]")
     if top.has("speed"):
-        raise top.error("speed", top.raw("speed", speed), "a speed factor only times "
-                        "keyframes without times", "no speed with timed keyframes")
+        raise top.error("speed", top.raw("speed", speed), "the file's speed only times "
+                        "keyframes without times", "no speed key with timed keyframes "
+                        "(load_motion(speed=...) or --speed stretches their times)")
     if ends == "loop" and playback != "once":
         raise top.error("playback", playback, "ends = 'loop' already repeats forever",
                         "playback = 'once' with ends = 'loop'")
@@ -299,9 +306,29 @@ def load_motion(path: str | Path, robot: Robot | str | Path | None = None, *,
     except TrajgenError as exc:
         raise ConfigError(exc.problem, file=path, key=_file_key(exc.key), value=exc.value,
                           expected=exc.expected) from None
+    if speed is not None and speed != 1.0:
+        t, vel, vel_out, traj = _slowed(path, t, vel, vel_out, traj, speed)
     return Motion(path, robot, kind, ends, tension, playback, cycles, t, pos, vel, traj,
                   units=units, held_joints=held, description=description,
-                  velocities_out=vel_out, data=data)
+                  velocities_out=vel_out, data=data, time_speed=speed)
+
+
+def _slowed(path, t, vel, vel_out, traj, speed):
+    """A timed motion played ``speed`` times as fast (0 < speed < 1): every time from
+    the first keyframe's stretched by f = 1 / speed, velocities divided by f, the curve
+    :func:`trajgen.timing.stretch`'d coefficient by coefficient (the same path, exactly
+    f times slower: accelerations / f^2, jerks / f^3)."""
+    f = 1.0 / speed
+    duration = float(t[-1] - t[0]) * f
+    if not duration <= MAX_DURATION_S:
+        raise ConfigError(f"motion too long: {duration:.3g} s at this speed factor",
+                          key="speed", value=speed,
+                          expected=f"at most {MAX_DURATION_S:g} s (one day): a speed of "
+                                   f"at least {float(t[-1] - t[0]) / MAX_DURATION_S:.3g}")
+    traj = stretch(traj, f)
+    scale = 1.0 / f
+    return (t[0] + (t - t[0]) * f, None if vel is None else vel * scale,
+            None if vel_out is None else vel_out * scale, traj)
 
 
 def _tool_motion(top: Table, path: Path, robot: Robot, units: str | None,
@@ -311,9 +338,9 @@ def _tool_motion(top: Table, path: Path, robot: Robot, units: str | None,
     from trajgen.tool import read_tool_motion
 
     if speed is not None:          # the argument's error, not the file's (file=None)
-        raise ConfigError("a speed factor only times keyframes without times", key="speed",
-                          value=speed, expected="no speed with a tool-space motion (its "
-                                                "keyframes have times)")
+        raise ConfigError("a tool-space motion is not slowed by a speed factor",
+                          key="speed", value=speed, expected="no speed with a tool-space "
+                          "motion (change its keyframe times, or --retime)")
     if units is None:
         units = top.string("units", default="rad", choices=list(UNITS))
     elif units not in UNITS:

@@ -48,8 +48,9 @@ def add_policy_arguments(parser: argparse.ArgumentParser, *, overshoot: bool) ->
                             help="run a motion that leaves its keyframe brackets (inside "
                                  "every limit) instead of refusing it")
     parser.add_argument("--speed", type=float, default=None, metavar="S",
-                        help="speed factor in (0, 1] for keyframes without times "
-                             "(default: the file's `speed`, else 1)")
+                        help="speed factor in (0, 1]: keyframes without times are timed "
+                             "at it (default: the file's `speed`, else 1); timed keyframes "
+                             "play exactly 1/S times slower (every time stretched)")
     parser.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE, metavar="RAD",
                         help="how far the curve may leave a keyframe bracket "
                              f"(default {DEFAULT_TOLERANCE:g}, at most {MAX_TOLERANCE:g})")

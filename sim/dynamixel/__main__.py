@@ -26,6 +26,7 @@ from trajgen.errors import InputError, TrajgenError
 
 from .bus import ServoSpec, chain_with_physics
 from .control_table import TICKS_PER_REV, check_ticks, get_model
+from .links import parse_links
 from .options import (ArgumentParser, add_arguments, arm_faults, as_option, chain_options,
                       parse_int, serve)
 from .protocol import MAX_ID
@@ -134,11 +135,12 @@ def build_chain(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT/SIGTERM; 0 on a clean stop, 2 on bad input (one line on stderr)."""
     try:
+        links = parse_links(args.link, [""])
         chain = build_chain(args)
+        return serve(chain, links)
     except TrajgenError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    return serve(chain)
 
 
 def parser() -> ArgumentParser:

@@ -16,12 +16,14 @@ import argparse
 import contextlib
 import math
 import signal
+import sys
 import threading
 
 from trajgen.errors import InputError
 
 from .bus import MAX_LOCKSTEP_DT, PHYSICS, baud_index
 from .faults import Faults, check_fraction
+from .links import make_links, remove_links
 
 #: Largest --seed (the random faults' generator takes any; a bus k of several uses seed + k)
 MAX_SEED = 2**32 - 1
@@ -94,6 +96,10 @@ def add_arguments(parser: argparse.ArgumentParser, *, defaults: dict | None = No
                         help="wait for instructions and wire time by sleeping, or by "
                         "busy-polling (answers within microseconds, as a servo does, but "
                         "takes a whole CPU: for loop-rate measurements)")
+    parser.add_argument("--link", action="append", default=[], metavar="PATH|NAME=PATH",
+                        help="keep a symlink at PATH to the pty while serving (NAME=PATH "
+                        "per bus of a robot on several buses); removed at exit; a dangling "
+                        "one a killed emulator left is replaced")
     faults = parser.add_argument_group(
         "fault injection", "@S: S seconds after the emulator starts serving (when it prints "
         "its pty path); without @S, at once")
@@ -253,14 +259,16 @@ def arm_faults(chains, args: argparse.Namespace) -> None:
                 chain.faults.latency_spike_at(ms, at=at)
 
 
-def serve(chains) -> int:
+def serve(chains, links: dict | None = None) -> int:
     """Start the chain(s), print where they are on stdout, serve until SIGINT/SIGTERM;
     then 128 + the signal's number (130, 143), the exit code every trajgen command gives
     when a signal stopped it (a server has no other way to end).
 
     One chain (or a dict of one): its pty path alone on the first line.  Several (by bus
     name): one ``NAME PATH`` line each, in order.  Each chain serves in its own thread,
-    sleeping in ``select`` (unless ``poll="spin"``); this thread sleeps on an event."""
+    sleeping in ``select`` (unless ``poll="spin"``); this thread sleeps on an event.
+    ``links`` ({bus name: path}, from :func:`sim.dynamixel.links.parse_links`): a
+    symlink to each pty, made before the paths are printed and removed at the end."""
     everyone = as_chains(chains)
     done = threading.Event()
     stopped_by: list[int] = []
@@ -270,15 +278,23 @@ def serve(chains) -> int:
         done.set()
 
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    made: list = []
     try:
         for chain in everyone.values():
             chain.start()
+        if links:
+            if len(everyone) == 1:          # one chain: whatever its name, the one link
+                links = {next(iter(everyone)): next(iter(links.values()))}
+            made = make_links(links, {n: c.port_path for n, c in everyone.items()})
         lines = ([c.port_path for c in everyone.values()] if len(everyone) == 1 else
                  [f"{name} {c.port_path}" for name, c in everyone.items()])
         print("\n".join(lines), flush=True)
+        for path, pty in made:
+            print(f"linked {path} -> {pty}", file=sys.stderr, flush=True)
         while not done.wait(0.2):
             pass
     finally:
+        remove_links(made)
         for chain in everyone.values():
             chain.stop()
         for sig, handler in previous.items():

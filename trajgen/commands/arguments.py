@@ -104,8 +104,9 @@ def motion_from_args(args: argparse.Namespace) -> Motion:
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
     """The backend, its rate and clock, its stop policy, the tracking tolerances and the
     backend options (--mjcf, --port, --option KEY=VALUE, ...)."""
-    parser.add_argument("--backend", default="mujoco",
-                        help="backend name (mujoco, dynamixel or an installed plug-in)")
+    parser.add_argument("--backend", default=None,
+                        help="backend name: mujoco (the default), dynamixel (the default "
+                        "with --emulate) or an installed plug-in")
     parser.add_argument("--rate", type=float, metavar="HZ",
                         help="control rate (default: the robot config's rate_hz)")
     parser.add_argument("--clock", choices=["lockstep", "realtime"],

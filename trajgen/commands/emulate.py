@@ -27,6 +27,7 @@ from sim.dynamixel.bus import baud_index
 from sim.dynamixel.control_table import check_ticks, get_model
 from sim.dynamixel.faults import Faults
 from sim.dynamixel.hand import Hand, load_hand
+from sim.dynamixel.links import parse_links
 from sim.dynamixel.shared_shafts import shared_mujoco
 from trajgen.errors import ConfigError, InputError
 from trajgen.robot import Robot, load_robot
@@ -268,7 +269,8 @@ def run(args) -> int:
                          "is where the shafts start")
     if args.hand is not None:
         options["hand"] = load_hand(args.hand)
+    links = parse_links(args.link, list(robot.bus_names))
     chains = chains_for_robot(robot, physics=args.physics, mjcf=args.mjcf,
                               positions=positions, seed=args.seed, **options)
     emulator.arm_faults(chains, args)
-    return emulator.serve(chains)
+    return emulator.serve(chains, links)

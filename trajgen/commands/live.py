@@ -44,6 +44,7 @@ import numpy as np
 from trajgen.backends import get_backend
 from trajgen.commands.arguments import (add_backend_arguments, backend_options,
                                         check_backend_numbers, named_by_flag)
+from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
 from trajgen.errors import BackendError, InputError, TrajgenError
@@ -84,6 +85,7 @@ POLL_S = 0.05
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", type=Path, help="robot config (TOML)")
     add_backend_arguments(parser)
+    emulated.add_arguments(parser)
     parser.add_argument("--lookahead", type=float, metavar="S",
                         help="s from a change's arrival to its switch tick, in [0, 10] "
                              "(default: trajgen.live.DEFAULT_LOOKAHEAD_S)")
@@ -587,8 +589,9 @@ def run(args: argparse.Namespace) -> int:
     # Signals abort the backend's open (nothing moves yet); from the first tick on they
     # only set a flag the session loop checks, so the arm is braked and the log kept.
     with StopSignals() as signals:
+        made: dict = {}
         try:
-            return _live(args, signals)
+            return _live(args, signals, made)
         except Interrupted as exc:
             # the summary of a session that never streamed: every key of run --json's
             _deliver(Replies(sys.stdout.fileno()), {
@@ -599,12 +602,15 @@ def run(args: argparse.Namespace) -> int:
                 "signal": signal.Signals(exc.signum).name, "files": {},
                 "events": _no_events()})
             return 128 + exc.signum
+        finally:
+            emulated.stop(made)          # --emulate: its emulator ends with the session
 
 
-def _live(args: argparse.Namespace, signals: StopSignals) -> int:
+def _live(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     from trajgen.live import check_lookahead
 
     # every flag and file first: bad input opens no port and touches no servo
+    emulated.check_arguments(args)
     check_backend_numbers(args)
     if args.lookahead is not None:
         check_lookahead(args.lookahead, key="--lookahead")
@@ -629,6 +635,7 @@ def _live(args: argparse.Namespace, signals: StopSignals) -> int:
 
         check_plot_path(outputs["--plot"], "--plot")
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
+    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
     try:
         backend = cls(robot, rate_hz=rate, clock=args.clock, stop_policy=args.stop_policy,
                       **options)

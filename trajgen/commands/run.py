@@ -32,6 +32,7 @@ from trajgen.commands.arguments import (add_backend_arguments, add_motion_argume
                                         add_policy_arguments, backend_options,
                                         check_backend_numbers,
                                         motion_from_args, named_by_flag, policy_from_args)
+from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
 from trajgen.commands.run_display import Progress, print_summary
@@ -49,6 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_motion_arguments(parser)
     add_policy_arguments(parser, overshoot=True)
     add_backend_arguments(parser)
+    emulated.add_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--log", type=Path, metavar="PATH",
                         help="tick log, .csv or .npz (default: out/<motion>-run.csv)")
@@ -293,9 +295,12 @@ def run(args: argparse.Namespace) -> int:
             return _run(args, signals, made)
         except Interrupted as exc:
             return _interrupted(args, made.get("robot"), made.get("backend"), exc.signum)
+        finally:
+            emulated.stop(made)          # --emulate: its emulator ends with the run
 
 
 def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
+    emulated.check_arguments(args)
     _validate_numbers(args)
     policy = policy_from_args(args)
     # Everything that can be bad input is settled before the check and before opening.
@@ -319,6 +324,7 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                        tool=motion.tool is not None)
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
     check_bounds(motion, rate_hz=rate)        # its duration and ticks at this rate
+    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
     try:
         backend = cls(robot, rate_hz=rate, clock=args.clock, stop_policy=args.stop_policy,
                       **options)

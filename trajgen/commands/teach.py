@@ -41,6 +41,7 @@ import numpy as np
 from trajgen.backends import get_backend
 from trajgen.bounds import check_rate
 from trajgen.commands.arguments import backend_options, named_by_flag
+from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
 from trajgen.errors import BackendError, InputError, TrajgenError
@@ -61,8 +62,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", type=Path, metavar="ROBOT", help="robot config (TOML)")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="MOTION.toml",
                         help="the motion file to write")
-    parser.add_argument("--backend", default="dynamixel",
+    parser.add_argument("--backend", default=None,
                         help="a backend that can release torque (default dynamixel)")
+    emulated.add_arguments(parser)
     parser.add_argument("--joints", metavar="A,B,...",
                         help="the joints to teach (default all); the others hold")
     parser.add_argument("--keys", type=Path, metavar="FILE",
@@ -215,6 +217,8 @@ def run(args: argparse.Namespace) -> int:
             return _teach(args, signals, made)
         except Interrupted:
             return _interrupted(args, signals, made.get("backend"))
+        finally:
+            emulated.stop(made)          # --emulate: its emulator ends with teaching
 
 
 def _interrupted(args: argparse.Namespace, signals: StopSignals, backend) -> int:
@@ -235,6 +239,7 @@ def _interrupted(args: argparse.Namespace, signals: StopSignals, backend) -> int
 
 
 def _teach(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
+    emulated.check_arguments(args, backend_default="dynamixel")
     robot = load_robot(args.robot)
     taught, rate = _validate(args, robot)
     presses = load_keys(args.keys, rate) if args.keys is not None else None
@@ -255,6 +260,7 @@ def _teach(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     if str(options.get("read_every", "1")).strip() != "1":
         raise InputError("teach reads every tick", key="--option read_every",
                          value=options["read_every"], expected="1 (the default)")
+    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
     try:
         backend = cls(robot, rate_hz=rate, clock=args.clock, **options)
     except TrajgenError as exc:

@@ -5,8 +5,10 @@ the user chose does not, so a workflow can be pasted as written.  The rules:
 
 - the link's folder must exist; PATH must be new, or a symlink whose target is gone
   (a *dangling* link, left by an emulator that was killed), which is replaced;
-- a symlink to anything that exists (a pty another emulator serves, a file) and any
-  other file are refused: bad input, exit 2, before a chain starts;
+- a symlink to the live pty it was made for (one allocated before the link: another
+  emulator serves it), to any other existing file, and any other file are refused: bad
+  input, exit 2, before a chain starts; a symlink to a pty allocated after it (its
+  number reused since its emulator died: a pty's ctime is its allocation) is stale;
 - the link is made (atomically: a temporary symlink renamed over PATH) once the chain's
   pty exists, and removed when the emulator stops, if it still points to that pty.
 
@@ -71,12 +73,17 @@ def check_link_path(path: Path, text: str) -> None:
         raise InputError(f"the path is {kind}", key="--link", value=text,
                          expected="a new path, or a dangling link a killed emulator left")
     target = os.readlink(path)
-    if os.path.exists(path):
-        what = ("a live pty (another emulator's?)" if target.startswith("/dev/pts/")
-                else "an existing file")
-        raise InputError(f"the link points to {what}: {target}", key="--link", value=text,
-                         expected="a new path, or a dangling link (stop the emulator "
-                         "serving it, or remove the link)")
+    if not os.path.exists(path):
+        return                           # dangling: its emulator is gone
+    if not target.startswith("/dev/pts/"):
+        raise InputError(f"the link points to an existing file: {target}", key="--link",
+                         value=text, expected="a new path, or a dangling link a killed "
+                         "emulator left")
+    if os.stat(target).st_ctime_ns > os.lstat(path).st_ctime_ns:
+        return                           # a pty allocated after the link: a reused number
+    raise InputError(f"the link points to a live pty another emulator serves: {target}",
+                     key="--link", value=text, expected="a new path, or a dangling link "
+                     "(stop that emulator, or remove the link)")
 
 
 def make_links(links: dict[str, Path], ptys: dict[str, str]) -> list[tuple[Path, str]]:

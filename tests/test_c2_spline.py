@@ -192,8 +192,8 @@ def test_c2_spline_is_exported_and_built_by_name():
                                   tg.c2_spline(t, p, "natural").coeffs)
 
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-SECTION = README.split("### Continuous acceleration: kind = c2", 1)[1].split("\n### ", 1)[0]
+PAGE = (Path(__file__).resolve().parents[1] / "docs" / "smoothness.md").read_text()
+SECTION = PAGE.split("## Continuous acceleration: kind = c2", 1)[1].split("\n## ", 1)[0]
 
 
 def test_the_readme_c2_snippet_builds_a_c2_curve_continuous_at_its_inner_keyframe(tmp_path):

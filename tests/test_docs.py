@@ -41,6 +41,8 @@ def _kind(block: Block) -> str:
             return "parse"
         if block.marker == "figures":
             return "figures"
+        if block.marker == "tour":
+            return "tour"                # tests/test_readme.py, in a fresh shell
         return "run"
     return block.lang
 
@@ -51,7 +53,7 @@ PARSED = [pytest.param(b, id=b.id) for b in _all_blocks() if _kind(b) == "parse"
 
 def test_every_block_is_of_a_kind_the_tests_run():
     known = {"run", "parse", "figures", "bridges", "python", "toml", "xml", "c", "text",
-             "generated"}
+             "generated", "tour"}
     for block in _all_blocks():
         assert _kind(block) in known, f"{block.id}: ```{block.lang} is run by no test"
         if _kind(block) == "text" and block.marker != "layout":

@@ -235,9 +235,9 @@ def test_the_emulated_dynamixel_chain_in_realtime(session, tmp_path):
 
 
 def _readme_c_client() -> str:
-    text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Live motion"):]
-    return re.search(r"```c\n(.*?)```", section, re.S).group(1)
+    """The C client of docs/live.md (the README's before the docs site)."""
+    text = (ROOT / "docs" / "live.md").read_text()
+    return re.search(r"```c\n(.*?)```", text, re.S).group(1)
 
 
 def test_the_readme_c_client_drives_a_socket_session(session, tmp_path):

@@ -1,6 +1,7 @@
-"""The README runs as written: each Python example on its own, the motion-file pattern,
-the tour's commands in a fresh shell with only the venv activated, and the two commands
-are what CI runs."""
+"""The README runs as written: each Python example on its own, the motion-file example,
+the tour's commands in a fresh shell with only the venv activated (the quick start's
+tour too), and the two commands are what CI runs; it is short and links into the docs
+(whose blocks tests/test_docs.py runs)."""
 
 import os
 import re
@@ -35,13 +36,13 @@ def test_each_python_example_runs_on_its_own(index, monkeypatch, capsys):
         assert namespace["result"].stopped == "done" and out.startswith("done")
 
 
-def test_there_are_python_examples_for_the_api_and_for_streaming():
-    assert len(PYTHON_BLOCKS) >= 2
-    assert any("Streamer" in b for b in PYTHON_BLOCKS)
+def test_there_is_a_python_example():
+    assert len(PYTHON_BLOCKS) >= 1 and "import trajgen" in PYTHON_BLOCKS[0]
 
 
-def test_the_motion_file_pattern_checks_clean_as_the_readme_says(tmp_path):
-    pattern = re.search(r"### Motion files\n+```toml\n(.*?)```", README, re.S).group(1)
+def test_the_motion_file_example_checks_clean(tmp_path):
+    pattern = re.search(r"A motion file is a robot and keyframes:\n+```toml\n(.*?)```", README,
+                        re.S).group(1)
     robot = ROOT / "configs" / "robots" / "wx250s.toml"
     path = tmp_path / "pattern.toml"
     path.write_text(pattern.replace('"../robots/wx250s.toml"', f'"{robot}"'))
@@ -52,6 +53,17 @@ def test_the_motion_file_pattern_checks_clean_as_the_readme_says(tmp_path):
     swing.write_text(path.read_text().replace('units = "deg"',
                                               'units = "deg"\nheld_joints = "swing"'))
     assert pass_gate(load_motion(swing)).report.count("bracket") > 0
+
+
+def test_the_readme_is_short_and_links_into_the_docs():
+    assert README.count("\n") <= 200
+    links = re.findall(r"\]\((docs/[^)#]+)", README)
+    assert len(set(links)) >= 15
+    for link in links:
+        assert (ROOT / link).is_file(), link
+    nav = (ROOT / "mkdocs.yml").read_text()
+    for link in {l for l in links if l.endswith(".md")}:
+        assert link.removeprefix("docs/") in nav, link
 
 
 def _venv() -> Path:
@@ -68,8 +80,10 @@ def _expected_exit(line: str) -> int:
     return int(found.group(1)) if found else 0
 
 
-def test_the_tour_runs_in_a_fresh_shell_with_the_venv_activated():
-    lines = _block_after("<!-- tour -->").splitlines()
+@pytest.mark.parametrize("page", ["README.md", "docs/quickstart.md"])
+def test_the_tour_runs_in_a_fresh_shell_with_the_venv_activated(page):
+    text = (ROOT / page).read_text().split("<!-- tour -->", 1)[1]
+    lines = re.search(r"```sh\n(.*?)```", text, re.S).group(1).strip().splitlines()
     assert lines[0] == ". .venv/bin/activate"
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
     env["PATH"] = "/usr/local/bin:/usr/bin:/bin"        # no trajgen until activated
@@ -85,25 +99,6 @@ def test_the_tour_runs_in_a_fresh_shell_with_the_venv_activated():
                                                          proc.stderr[-2000:])
         if "--version" in command:
             assert re.fullmatch(r"trajgen \d+\.\d+\.\d+\n", proc.stdout)
-
-
-def test_the_emulator_example_runs_with_the_path_it_prints():
-    serve, run = _block_after("<!-- emulator -->").splitlines()
-    assert serve.partition("#")[0].rstrip().endswith("&") and "/dev/pts/N" in run
-    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
-    env["PATH"] = f"{_venv()}/bin:/usr/local/bin:/usr/bin:/bin"
-    emulator = subprocess.Popen(["bash", "-c", "exec " + serve.partition("&")[0]], env=env,
-                                cwd=ROOT, stdout=subprocess.PIPE, text=True)
-    try:
-        pty = emulator.stdout.readline().strip()
-        assert pty.startswith("/dev/pts/"), pty
-        proc = subprocess.run(["bash", "-c", run.replace("/dev/pts/N", pty)], env=env,
-                              cwd=ROOT, capture_output=True, text=True, timeout=300)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        assert re.search(r"ticks \d+, late \d+, skipped \d+", proc.stdout), proc.stdout
-    finally:
-        emulator.terminate()
-        assert emulator.wait(timeout=30) == 143      # SIGTERM ends the server: 128 + 15
 
 
 def test_the_two_commands_are_there_and_ci_runs_the_test_one():

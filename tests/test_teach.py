@@ -442,24 +442,19 @@ def test_teaching_a_robot_on_two_buses_with_one_hand_file(tmp_path):
     assert np.abs(motion.positions[:, 1:]).max() < 1e-9
 
 
-def test_the_readme_teach_example_runs_with_the_path_it_prints(tmp_path):
-    block = (ROOT / "README.md").read_text().split("<!-- teach -->", 1)[1]
-    serve, teach = re.search(r"```sh\n(.*?)```", block, re.S).group(1).strip().splitlines()
+def test_the_docs_teach_example_runs_as_written(tmp_path):
+    # docs/teach.md: one command, its emulator (the scripted hand) started and stopped
+    # by teach --emulate
+    block = (ROOT / "docs" / "teach.md").read_text().split("<!-- teach -->", 1)[1]
+    (teach,) = re.search(r"```sh\n(.*?)```", block, re.S).group(1).strip().splitlines()
+    assert "--emulate" in teach and "/dev/pts" not in teach
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     env["PATH"] = f"{Path(sys.executable).parent}:{env['PATH']}"
-    emulator = subprocess.Popen(["bash", "-c", "exec " + serve.partition("&")[0]], env=env,
-                                cwd=ROOT, stdout=subprocess.PIPE, text=True)
     out = tmp_path / "taught.toml"
-    try:
-        pty = emulator.stdout.readline().strip()
-        assert pty.startswith("/dev/pts/"), pty
-        command = teach.replace("/dev/pts/N", pty).replace("out/taught.toml", str(out))
-        proc = subprocess.run(["bash", "-c", command], env=env, cwd=ROOT,
-                              capture_output=True, text=True, timeout=120)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-    finally:
-        emulator.terminate()
-        assert emulator.wait(timeout=30) == 143
+    command = teach.replace("out/taught.toml", str(out))
+    proc = subprocess.run(["bash", "-c", command], env=env, cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
     motion = load_motion(out)
     assert motion.times.size == 4 and motion.kind == "monotone"
     # the hand rests at its poses when the keys are pressed: the file holds them, to a tick

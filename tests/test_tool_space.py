@@ -491,8 +491,8 @@ def test_check_plot_and_run_plot_of_a_tool_motion(tmp_path, capsys):
 
 
 def test_the_readme_tool_example_checks_clean(tmp_path):
-    readme = (ROOT / "README.md").read_text()
-    pattern = re.search(r"### Keyframing the tool\n.*?```toml\n(.*?)```", readme, re.S).group(1)
+    readme = (ROOT / "docs" / "tool-space.md").read_text()
+    pattern = re.search(r"## Keyframing the tool\n.*?```toml\n(.*?)```", readme, re.S).group(1)
     path = tmp_path / "readme_tool.toml"
     path.write_text(pattern.replace('"../robots/vx300s.toml"', f'"{ROBOTS / "vx300s.toml"}"'))
     motion = load_motion(path)

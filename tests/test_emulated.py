@@ -414,3 +414,16 @@ def test_teach_emulate_with_a_scripted_hand(tmp_path):
     assert done.returncode == 0, done.stderr
     assert out.read_text().count("[[keyframes]]") == 4
     assert _gone(robot, timeout=1)
+
+
+def test_a_robot_the_emulator_cannot_serve_is_one_line_exit_2(tmp_path):
+    robot = tmp_path / "noservo.toml"          # a joint without a servo table
+    robot.write_text('name = "noservo"\nrate_hz = 200\n[[joints]]\nname = "elbow"\n'
+                     "lower = -1.0\nupper = 1.5\nmax_velocity = 3.0\nmax_acceleration = 12.0\n")
+    done = subprocess.run([sys.executable, "-m", "trajgen", "run",
+                           str(ROOT / "docs/examples/overshoot.toml"), "--robot", str(robot),
+                           "--repair", "--emulate", "--no-plot"], cwd=ROOT, env=ENV,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert "--emulate" in done.stderr and "joints.elbow.servo" in done.stderr
+    assert _gone(robot, timeout=1)

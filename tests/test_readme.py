@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from trajgen.gate import pass_gate
@@ -46,13 +47,12 @@ def test_the_motion_file_example_checks_clean(tmp_path):
     robot = ROOT / "configs" / "robots" / "wx250s.toml"
     path = tmp_path / "pattern.toml"
     path.write_text(pattern.replace('"../robots/wx250s.toml"', f'"{robot}"'))
-    gated = pass_gate(load_motion(path))
+    motion = load_motion(path)
+    gated = pass_gate(motion)
     assert gated.report.ok and gated.refusal is None, gated.report.table()
-    # and it is the default that keeps it clean: the plain rule swings past the holds
-    swing = tmp_path / "swing.toml"
-    swing.write_text(path.read_text().replace('units = "deg"',
-                                              'units = "deg"\nheld_joints = "swing"'))
-    assert pass_gate(load_motion(swing)).report.count("bracket") > 0
+    # "the others hold": the joints the second keyframe leaves out stay where they were
+    held = [i for i, n in enumerate(motion.robot.joint_names) if n not in ("waist", "elbow")]
+    np.testing.assert_array_equal(motion.positions[1, held], motion.positions[0, held])
 
 
 def test_the_readme_is_short_and_links_into_the_docs():

@@ -193,8 +193,10 @@ class Emulator:
         said = said or (self._errors[-1] if self._errors else f"exit status {code}")
         said = said.removeprefix("trajgen: error: ")
         if code == 2:
-            raise InputError(f"the emulator refused to start: {said}", key="--emulate-arg",
-                             value=" ".join(self.given))
+            if self.given:
+                raise InputError(f"the emulator refused to start: {said}",
+                                 key="--emulate-arg", value=" ".join(self.given))
+            raise InputError(f"the emulator refused to start: {said}", key="--emulate")
         raise BackendError(f"the emulator ended before serving ({_ending(code)}): {said}",
                            key="--emulate")
 

@@ -331,8 +331,11 @@ def _started(robot: Path, proc) -> bool:
 def test_a_signal_at_each_phase_stops_the_emulator_too(tmp_path, sig, phase):
     robot = _robot(tmp_path)
     motion = _motion(tmp_path, robot)
-    argv = ["run", motion, "--emulate", "--clock", "realtime", "--json", "--no-plot",
-            "--log", tmp_path / "run.csv"]
+    # lockstep: a loaded machine's pause cannot fault the run before the signal comes;
+    # slowed while a signal is to come in the middle of it
+    slow = ["--speed", "0.1"] if phase == "running" else []
+    argv = ["run", motion, "--emulate", "--clock", "lockstep", "--json", "--no-plot",
+            "--log", tmp_path / "run.csv", *slow]
     with _process(*argv) as proc:
         if phase == "starting":          # the child exists, its pty not printed yet
             _wait_for(lambda: _started(robot, proc), what="the emulator process")
@@ -345,6 +348,7 @@ def test_a_signal_at_each_phase_stops_the_emulator_too(tmp_path, sig, phase):
     out, err = _peek(proc, "stdout") + out, _peek(proc, "stderr") + err
     assert "Traceback" not in err, err
     summary = json.loads(out.strip().splitlines()[-1])        # one object, whatever
+    assert "stopped" in summary, (out, err)
     if phase == "stopping":              # answered: the exit status is the answer's
         assert proc.returncode == 0 and summary["stopped"] == "done", err
     else:
@@ -377,8 +381,8 @@ def _peek(proc, stream: str) -> str:
 def test_the_emulator_killed_mid_run_is_a_fault_named(tmp_path):
     robot = _robot(tmp_path)
     motion = _motion(tmp_path, robot)
-    with _process("run", motion, "--emulate", "--json", "--no-plot", "--log",
-                  tmp_path / "run.csv") as proc:
+    with _process("run", motion, "--emulate", "--clock", "lockstep", "--speed", "0.1",
+                  "--json", "--no-plot", "--log", tmp_path / "run.csv") as proc:
         _wait_for(lambda: "streaming" in _peek(proc, "stderr"), what="streaming")
         (child,) = _emulators(robot)
         time.sleep(0.5)
@@ -393,8 +397,8 @@ def test_the_emulator_killed_mid_run_is_a_fault_named(tmp_path):
 
 def test_a_command_killed_outright_takes_its_emulator_with_it(tmp_path):
     robot = _robot(tmp_path)
-    with _process("run", _motion(tmp_path, robot), "--emulate", "--no-plot", "--log",
-                  tmp_path / "run.csv") as proc:
+    with _process("run", _motion(tmp_path, robot), "--emulate", "--clock", "lockstep",
+                  "--speed", "0.1", "--no-plot", "--log", tmp_path / "run.csv") as proc:
         _wait_for(lambda: "streaming" in _peek(proc, "stderr"), what="streaming")
         assert _emulators(robot)
         proc.kill()                                  # no clean-up of its own at all

@@ -126,11 +126,16 @@ class _Parser(argparse.ArgumentParser):
         raise _Refused(" ".join(str(message).splitlines()))
 
 
-def _die_with_parent() -> None:          # in the child, between fork and exec
+def _death_signal():
+    """A call for the child, between fork and exec, that has the kernel send it SIGTERM
+    when its parent dies (prctl PR_SET_PDEATHSIG); resolved here, in the parent, so the
+    child runs no loader code (None where libc has no prctl)."""
     try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
     except (OSError, AttributeError):
-        pass
+        return None
+    signum = int(signal.SIGTERM)
+    return lambda: prctl(1, signum)
 
 
 class Emulator:
@@ -152,7 +157,7 @@ class Emulator:
         when it ends first."""
         self.proc = subprocess.Popen(self.argv, stdin=subprocess.DEVNULL,
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     start_new_session=True, preexec_fn=_die_with_parent)
+                                     start_new_session=True, preexec_fn=_death_signal())
         self._relay = threading.Thread(target=self._relay_errors, daemon=True,
                                        name="emulator-stderr")
         self._relay.start()

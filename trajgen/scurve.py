@@ -423,3 +423,61 @@ def to_cubic(p, sgn, ad, w, c0, vc, T, starts, amax, jmax, names,
     coeffs[:, 2] = 0.5 * s * a
     coeffs[:, 3] = s * Jk / 6.0
     return PiecewiseCubic(knots, coeffs, joint_names=names, kind=kind)
+
+
+# ---------------------------------------------------------------------------- phases
+def phase_states(v0, a0, t, j):
+    """Integrate phases of constant jerk from a start state: v0, a0 (..., ) rad/s and
+    rad/s^2, phase durations t and jerks j (..., n) s and rad/s^3 -> (x, v, a) (..., n + 1)
+    at every phase boundary (x from 0; the first column is the start)."""
+    v0, a0 = np.asarray(v0, dtype=float)[..., None], np.asarray(a0, dtype=float)[..., None]
+    zero = np.zeros(t.shape[:-1] + (1,))
+    jt = j * t
+    a = np.concatenate([a0, a0 + np.cumsum(jt, axis=-1)], axis=-1)
+    a_in = a[..., :-1]
+    dv = t * (a_in + 0.5 * jt)
+    v = np.concatenate([v0, v0 + np.cumsum(dv, axis=-1)], axis=-1)
+    dx = t * (v[..., :-1] + t * (0.5 * a_in + jt / 6.0))
+    x = np.concatenate([zero, np.cumsum(dx, axis=-1)], axis=-1)
+    return x, v, a
+
+
+def lowest_velocity(v, a, t, j):
+    """Least velocity (...,) over phases of constant jerk whose boundary states are v, a
+    (..., n + 1) (from :func:`phase_states`), durations t and jerks j (..., n): the
+    boundaries and, inside a phase, the vertex where the acceleration crosses zero."""
+    with np.errstate(all="ignore"):
+        tau = np.where(j != 0.0, -a[..., :-1] / np.where(j != 0.0, j, 1.0), 0.0)
+    tau = np.clip(tau, 0.0, t)
+    vertex = v[..., :-1] + tau * (a[..., :-1] + 0.5 * tau * j)
+    return np.minimum(v.min(axis=-1), vertex.min(axis=-1))
+
+
+def phases_to_cubic(p, v, a, t, j, starts, names, kind="jerk_limited") -> PiecewiseCubic:
+    """Phases of constant jerk between waypoints as one PiecewiseCubic: waypoints p
+    (K, J) rad, the velocities v and accelerations a (K, J) each joint passes them at
+    (signed), the phase durations t and jerks j (S, J, n) of each joint's move in each
+    segment (from its start state; Ruckig's seven phases, say), segments starting at
+    ``starts`` (K,) s.  The knots are the waypoint times and the union of every joint's
+    phase boundaries (those a few ulps apart merged); each piece is anchored at the start
+    of its joint's phase, integrated from the waypoint before."""
+    S, J, n = t.shape
+    TS = np.diff(starts)[:, None]
+    x_b, v_b, a_b = phase_states(v[:-1], a[:-1], t, j)                  # (S, J, n + 1)
+    bounds = np.minimum(np.cumsum(t, axis=-1), TS[..., None])           # phase ends
+    knots = switch_knots(starts, bounds[..., :-1].reshape(S, (n - 1) * J), TS,
+                         merge=8.0 * float(np.spacing(starts[-1])))
+    seg, tau, tau_m = piece_segments(knots, starts)
+    # each piece from the phase at its midpoint (the last phase takes what is left)
+    phase = np.sum(tau_m[:, None, None] >= bounds[seg][..., :-1], axis=-1)    # (N, J)
+    at = np.concatenate([np.zeros((S, J, 1)), bounds[..., :-1]], axis=-1)      # starts
+    idx = (seg[:, None] * J + np.arange(J)[None, :]) * n + phase
+    pick = lambda arr: arr[..., :n].reshape(-1).take(idx)  # noqa: E731
+    dt = tau[:, None] - pick(at)
+    X, V, A, Jk = pick(x_b), pick(v_b), pick(a_b), pick(j)
+    coeffs = np.empty((knots.size - 1, 4, J))
+    coeffs[:, 0] = p[:-1][seg] + X + dt * (V + dt * (0.5 * A + dt * Jk / 6.0))
+    coeffs[:, 1] = V + dt * (A + 0.5 * dt * Jk)
+    coeffs[:, 2] = 0.5 * (A + dt * Jk)
+    coeffs[:, 3] = Jk / 6.0
+    return PiecewiseCubic(knots, coeffs, joint_names=names, kind=kind)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+import trajgen.jerk_timing as jerk_timing
 import trajgen.scurve as scurve
 from trajgen.bounds import MAX_DURATION_S
 from trajgen.check import check_trajectory, limit_stretch
@@ -254,22 +255,51 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     hold_full = float(hold) * speed
     # Limits of wildly different scale (1e308 rad/s against 1 rad/s^2) can take the
     # planners' squares past float64: that shows as a plan that is not a trajectory.
+    def planned(planner, *args):
+        try:
+            with np.errstate(all="ignore"):
+                out = planner(p, vmax, amax, *args)
+        except InputError:
+            raise InputError("limits too far apart in scale to plan in float64",
+                             key="max_velocity", value=describe(max_velocity),
+                             expected="velocity and acceleration limits of physical size "
+                                      f"against {describe(max_acceleration)}") from None
+        return out if out is None else _at_speed(*out, speed, v_lim, a_lim, j_lim)
+
+    if kind == "catmull_rom":
+        out = planned(_plan_catmull_rom, holds, hold_full, still_holds, joint_names)
+    elif jmax is None:
+        out = planned(_plan_hermite, holds, hold_full, joint_names)
+    else:
+        # Through the waypoints at non-zero acceleration where a joint turns, where that
+        # plan is proven continuous and within the waypoint brackets; else every waypoint
+        # at zero acceleration, as before.
+        out = planned(_plan_jerk_through, jmax, holds, hold_full, joint_names)
+        if out is not None and (_discontinuity(out[2]) is not None
+                                or not within_brackets(out[2], out[0], p)):
+            out = None
+        if out is None:
+            out = planned(_plan_jerk_limited, jmax, holds, hold_full, joint_names)
+            _prove_continuous(out[2], max_velocity, max_acceleration, max_jerk)
+            if not within_brackets(out[2], out[0], p):
+                raise RuntimeError("timing: a jerk-limited plan leaves a waypoint "
+                                   "bracket; please report")  # pragma: no cover
+    return TimingPlan(*out)
+
+
+def _plan_jerk_through(p, vmax, amax, jmax, holds, hold, names):
+    """:func:`trajgen.jerk_timing.plan_through`, or None where it finds no plan (or
+    float64 cannot make one)."""
     try:
-        with np.errstate(all="ignore"):
-            if kind == "catmull_rom":
-                times, vel, traj = _plan_catmull_rom(p, vmax, amax, holds, hold_full,
-                                                     still_holds, joint_names)
-            elif jmax is not None:
-                times, vel, traj = _plan_jerk_limited(p, vmax, amax, jmax, holds,
-                                                      hold_full, joint_names)
-            else:
-                times, vel, traj = _plan_hermite(p, vmax, amax, holds, hold_full,
-                                                 joint_names)
+        return jerk_timing.plan_through(p, vmax, amax, jmax, holds, hold, _MIN_STEP,
+                                        names)
     except InputError:
-        raise InputError("limits too far apart in scale to plan in float64",
-                         key="max_velocity", value=describe(max_velocity),
-                         expected="velocity and acceleration limits of physical size "
-                                  f"against {describe(max_acceleration)}") from None
+        return None
+
+
+def _at_speed(times, vel, traj, speed, v_lim, a_lim, j_lim):
+    """A full-speed plan stretched by 1 / speed, then proven within the limits (a
+    rounding stretch where the exact checker asks for one)."""
     if speed != 1.0:
         f = 1.0 / speed
         times, vel, traj = times * f, vel / f, stretch(traj, f)
@@ -277,9 +307,32 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     if proven is not traj:                       # a rounding stretch: follow it exactly
         f = proven.duration / traj.duration
         times, vel, traj = times * f, vel / f, proven
-    if j_lim is not None:
-        _prove_continuous(traj, max_velocity, max_acceleration, max_jerk)
-    return TimingPlan(times, vel, traj)
+    return times, vel, traj
+
+
+def _discontinuity(traj: PiecewiseCubic):
+    """The first velocity or acceleration jump the exact checker finds (None: C2)."""
+    report = check_trajectory(traj, brackets=False, from_rest=True,
+                              max_acceleration_jump=0.0)
+    return report.hard[0] if report.hard else None
+
+
+def within_brackets(traj: PiecewiseCubic, times: np.ndarray, positions: np.ndarray,
+                    tolerance: float = 1e-9) -> bool:
+    """Exactly: every piece of ``traj`` between waypoint times (K,) s stays within its
+    waypoints' bracket [min(p_k, p_k+1), max(p_k, p_k+1)] (positions (K, J) rad) to
+    ``tolerance`` rad, from each piece's closed-form extrema (a trajectory whose knots
+    include switch times between the waypoints, as the jerk-limited plans' do)."""
+    _, crit = traj.critical_points(0)                              # (2, N, J)
+    start, end = traj.planes(0)[0], traj.segment_ends(0)
+    hi = np.maximum(np.maximum(start, end), np.maximum(crit[0], crit[1]))
+    lo = np.minimum(np.minimum(start, end), np.minimum(crit[0], crit[1]))
+    mid = 0.5 * (traj.times[:-1] + traj.times[1:])
+    seg = np.clip(np.searchsorted(times, mid, side="right") - 1, 0, len(times) - 2)
+    p0, p1 = positions[seg], positions[seg + 1]
+    slack = tolerance * (1.0 + np.maximum(np.abs(p0), np.abs(p1)))
+    return bool((lo >= np.minimum(p0, p1) - slack).all()
+                and (hi <= np.maximum(p0, p1) + slack).all())
 
 
 def _prove_continuous(traj: PiecewiseCubic, max_velocity, max_acceleration,
@@ -287,10 +340,8 @@ def _prove_continuous(traj: PiecewiseCubic, max_velocity, max_acceleration,
     """A jerk-limited plan is continuous in velocity and acceleration, by the exact
     checker; at limits of wildly different scale (pulses of nanoseconds at knot times of
     hours) float64 cannot keep it so, and that is bad input, not a plan."""
-    report = check_trajectory(traj, brackets=False, from_rest=True,
-                              max_acceleration_jump=0.0)
-    if report.hard:
-        v = report.hard[0]
+    v = _discontinuity(traj)
+    if v is not None:
         size = abs(v.value - v.bound) if v.kind == "velocity_jump" else v.value
         raise InputError(f"limits too far apart in scale to plan continuously in float64 "
                          f"({v.kind} {size:.3g} at t = {v.time:.6g} s)", key="max_jerk",

@@ -42,14 +42,15 @@ _ROUNDS = 200
 _V_TOL = 1e-12
 _END_TOL = 1e-11
 _PHASES = 7
+_PAD = [0.0]                  # a phase of no time after the last: 8 columns for all
 
 
 class _SegmentPlanner:
     """One Ruckig instance for moves of J joints under fixed limits (J,); each call plans
-    one segment from (p0, v0, a0) to (p1, v1, a1), lasting at least ``least`` s."""
+    one segment from (p0, v0, a0) to (p1, v1, a1) (lists of J floats), lasting at least
+    ``least`` s."""
 
     def __init__(self, J, vmax, amax, jmax, least):
-        self.J = J
         self.ruckig = Ruckig(J)
         self.inp = InputParameter(J)
         self.inp.max_velocity = vmax.tolist()
@@ -57,25 +58,26 @@ class _SegmentPlanner:
         self.inp.max_jerk = jmax.tolist()
         self.inp.minimum_duration = least
         self.out = Trajectory(J)
+        self.refused = [([0.0] * (_PHASES + 1),) * 5] * J
 
     def __call__(self, p0, v0, a0, p1, v1, a1):
-        """(T, t (J, 7), j (J, 7), planned (J,) bool) or None where Ruckig refuses."""
+        """(T, phases, planned): the duration (s); per joint its seven phase durations
+        and jerks and the positions, velocities and accelerations at the eight phase
+        boundaries (J lists of (t, j, p, v, a)); and whether Ruckig planned every joint
+        without a brake pre-profile.  (0, zeros, False) where it refuses."""
         inp = self.inp
-        inp.current_position, inp.current_velocity = p0.tolist(), v0.tolist()
-        inp.current_acceleration = a0.tolist()
-        inp.target_position, inp.target_velocity = p1.tolist(), v1.tolist()
-        inp.target_acceleration = a1.tolist()
+        inp.current_position, inp.current_velocity, inp.current_acceleration = p0, v0, a0
+        inp.target_position, inp.target_velocity, inp.target_acceleration = p1, v1, a1
         try:
             result = self.ruckig.calculate(inp, self.out)
         except RuckigError:
-            return None
+            result = None
         if result not in (Result.Working, Result.Finished):
-            return None
+            return 0.0, self.refused, False
         profiles = self.out.profiles[0]
-        t = np.array([pr.t for pr in profiles])
-        j = np.array([pr.j for pr in profiles])
-        planned = np.array([pr.brake.duration == 0.0 for pr in profiles])
-        return self.out.duration, t, j, planned
+        planned = not any(pr.brake.duration for pr in profiles)
+        return (self.out.duration,
+                [(pr.t + _PAD, pr.j + _PAD, pr.p, pr.v, pr.a) for pr in profiles], planned)
 
 
 def _starting_states(p, d, sgn, vmax, amax, jmax):
@@ -98,17 +100,22 @@ def _starting_states(p, d, sgn, vmax, amax, jmax):
     return v, a, turn | passing
 
 
-def _one_way_failures(d, sgn, v0, a0, v1, a1, t, j, vmax, amax):
-    """(n, J) True where a joint's phases t, j (n, J, 7) from its start state v0, a0
-    (n, J) move against the segment's direction sgn (n, J) or miss the end state
-    (d, v1, a1) by more than rounding."""
-    x_b, v_b, a_b = scurve.phase_states(v0, a0, t, j)
+def _one_way_failures(p0, d, sgn, v1, a1, phases, vmax, amax):
+    """The phases (t, j, p, v, a) of n segments' moves, each (n, J, 8) (Ruckig's: seven
+    phase durations and jerks then a zero; positions, velocities and accelerations at the
+    eight boundaries) as (t, j, states): states (x, v, a) (n, J, 8), x from the segment's
+    start p0 (n, J); and (n, J) True where a joint moves against the segment's direction
+    sgn (n, J) or misses the end state (d, v1, a1) by more than rounding."""
+    t, j, x, v, a = phases[:, ..., :_PHASES + 1]
+    t, j = t[..., :_PHASES], j[..., :_PHASES]
+    x = x - p0[..., None]
     s = sgn[..., None]
-    low = scurve.lowest_velocity(s * v_b, s * a_b, t, s * j)
-    miss = ((np.abs(x_b[..., -1] - d) > _END_TOL * (1.0 + np.abs(d)))
-            | (np.abs(v_b[..., -1] - v1) > _END_TOL * (1.0 + vmax))
-            | (np.abs(a_b[..., -1] - a1) > _END_TOL * (1.0 + amax)))
-    return (sgn != 0) & ((low < -_V_TOL * (1.0 + vmax)) | miss | ~np.isfinite(low))
+    low = scurve.lowest_velocity(s * v, s * a, t, s * j)
+    miss = ((np.abs(x[..., -1] - d) > _END_TOL * (1.0 + np.abs(d)))
+            | (np.abs(v[..., -1] - v1) > _END_TOL * (1.0 + vmax))
+            | (np.abs(a[..., -1] - a1) > _END_TOL * (1.0 + amax)))
+    bad = (low < -_V_TOL * (1.0 + vmax)) | miss | ~np.isfinite(low)
+    return t, j, (x, v, a), (sgn != 0) & bad
 
 
 def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
@@ -123,25 +130,28 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
     v_start, a_start, movable = _starting_states(p, d, sgn, vmax, amax, jmax)
     scale = np.ones((K, J))
     planner = _SegmentPlanner(J, vmax, amax, jmax, least)
+    p_rows = p.tolist()
     T = np.where(holds, hold, 0.0)
     t = np.zeros((S, J, _PHASES))
     jk = np.zeros((S, J, _PHASES))
+    bounds = tuple(np.zeros((S, J, _PHASES + 1)) for _ in range(3))  # phase states
     failed = np.zeros((S, J), dtype=bool)
-    dirty = ~holds
+    todo = np.flatnonzero(~holds)
     for _ in range(_ROUNDS):
         v, a = v_start * scale, a_start * scale
-        todo = np.flatnonzero(dirty)
-        for k in todo:
-            plan = planner(p[k], v[k], a[k], p[k + 1], v[k + 1], a[k + 1])
-            if plan is None:
-                failed[k] = sgn[k] != 0
-                continue
-            T[k], t[k], jk[k], planned = plan
-            failed[k] = (sgn[k] != 0) & ~planned
-        if todo.size:
-            n = todo + 1
-            failed[todo] |= _one_way_failures(d[todo], sgn[todo], v[todo], a[todo], v[n],
-                                              a[n], t[todo], jk[todo], vmax, amax)
+        v_rows, a_rows = v.tolist(), a.tolist()
+        plans = [planner(p_rows[k], v_rows[k], a_rows[k], p_rows[k + 1], v_rows[k + 1],
+                         a_rows[k + 1]) for k in todo.tolist()]
+        if plans:
+            dur, phases, planned = zip(*plans)
+            T[todo] = dur
+            phases = np.array(phases).transpose(2, 0, 1, 3)  # (t, j, p, v, a), (n, J, 8)
+            t[todo], jk[todo], states, bad = _one_way_failures(
+                p[todo], d[todo], sgn[todo], v[todo + 1], a[todo + 1], phases, vmax, amax)
+            for whole, part in zip(bounds, states):
+                whole[todo] = part
+            bad[~np.array(planned)] = True
+            failed[todo] = bad & (sgn[todo] != 0)
         if not failed.any():
             break
         seg, joint = np.nonzero(failed)
@@ -153,18 +163,17 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
         knots, joints = knots[keep], joints[keep]
         scale[knots, joints] *= BACKOFF
         scale[scale < FLOOR] = 0.0
-        dirty = np.zeros(S, dtype=bool)
-        dirty[knots[knots < S]] = True
-        dirty[knots[knots > 0] - 1] = True
-        dirty &= ~holds
+        dirty = np.zeros(S + 1, dtype=bool)
+        dirty[knots] = True
+        dirty[knots - 1] = True                  # knot 0 never moves: no wrap to -1
+        dirty = dirty[:S] & ~holds
+        todo = np.flatnonzero(dirty)
     else:
         return None
-    v, a = v_start * scale, a_start * scale
-    t[holds] = 0.0
-    jk[holds] = 0.0
+    # a joint that keeps its value in a segment (every joint, at a hold) stays put
     still = sgn == 0
-    t[still] = 0.0
-    jk[still] = 0.0
+    for arr in (t, jk) + bounds:
+        arr[still] = 0.0
     starts = np.concatenate([[0.0], np.cumsum(T)])
-    traj = scurve.phases_to_cubic(p, v, a, t, jk, starts, names)
-    return starts, v, traj
+    traj = scurve.phases_to_cubic(p, bounds, t, jk, starts, names)
+    return starts, v_start * scale, traj

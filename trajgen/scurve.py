@@ -453,17 +453,17 @@ def lowest_velocity(v, a, t, j):
     return np.minimum(v.min(axis=-1), vertex.min(axis=-1))
 
 
-def phases_to_cubic(p, v, a, t, j, starts, names, kind="jerk_limited") -> PiecewiseCubic:
+def phases_to_cubic(p, states, t, j, starts, names, kind="jerk_limited") -> PiecewiseCubic:
     """Phases of constant jerk between waypoints as one PiecewiseCubic: waypoints p
-    (K, J) rad, the velocities v and accelerations a (K, J) each joint passes them at
-    (signed), the phase durations t and jerks j (S, J, n) of each joint's move in each
-    segment (from its start state; Ruckig's seven phases, say), segments starting at
+    (K, J) rad, the phase durations t and jerks j (S, J, n) of each joint's move in each
+    segment (Ruckig's seven phases, say) and their boundary states (x, v, a) (S, J, n + 1)
+    from :func:`phase_states` (x from the segment's start waypoint), segments starting at
     ``starts`` (K,) s.  The knots are the waypoint times and the union of every joint's
     phase boundaries (those a few ulps apart merged); each piece is anchored at the start
     of its joint's phase, integrated from the waypoint before."""
     S, J, n = t.shape
     TS = np.diff(starts)[:, None]
-    x_b, v_b, a_b = phase_states(v[:-1], a[:-1], t, j)                  # (S, J, n + 1)
+    x_b, v_b, a_b = states                                             # (S, J, n + 1)
     bounds = np.minimum(np.cumsum(t, axis=-1), TS[..., None])           # phase ends
     knots = switch_knots(starts, bounds[..., :-1].reshape(S, (n - 1) * J), TS,
                          merge=8.0 * float(np.spacing(starts[-1])))

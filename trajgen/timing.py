@@ -274,10 +274,9 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
         # Through the waypoints at non-zero acceleration where a joint turns, where that
         # plan is proven continuous and within the waypoint brackets; else every waypoint
         # at zero acceleration, as before.
-        out = planned(_plan_jerk_through, jmax, holds, hold_full, joint_names)
-        if out is not None and (_discontinuity(out[2]) is not None
-                                or not within_brackets(out[2], out[0], p)):
-            out = None
+        out = _plan_jerk_through(p, vmax, amax, jmax, holds, hold_full, joint_names)
+        if out is not None:
+            out = _proven_through(*out, p, speed, v_lim, a_lim, j_lim)
         if out is None:
             out = planned(_plan_jerk_limited, jmax, holds, hold_full, joint_names)
             _prove_continuous(out[2], max_velocity, max_acceleration, max_jerk)
@@ -295,6 +294,27 @@ def _plan_jerk_through(p, vmax, amax, jmax, holds, hold, names):
                                         names)
     except InputError:
         return None
+
+
+def _proven_through(times, vel, traj, p, speed, v_lim, a_lim, j_lim):
+    """The plan through waypoints p at ``speed``, proven by the exact checker within the
+    limits (J,), continuous in velocity and acceleration and inside every waypoint
+    bracket; None where it is not (float64 could not keep it so)."""
+    try:
+        if speed != 1.0:
+            f = 1.0 / speed
+            times, vel, traj = times * f, vel / f, stretch(traj, f)
+        report = check_trajectory(traj, None, None, v_lim, a_lim, brackets=False,
+                                  from_rest=True, max_jerk=j_lim, max_acceleration_jump=0.0)
+        if report.count("velocity_jump") or report.count("acceleration_jump"):
+            return None
+        if report.hard:                          # a rounding stretch: follow it exactly
+            times, vel, traj = _at_speed(times, vel, traj, 1.0, v_lim, a_lim, j_lim)
+            if _discontinuity(traj) is not None:
+                return None
+    except InputError:
+        return None
+    return (times, vel, traj) if within_brackets(traj, times, p) else None
 
 
 def _at_speed(times, vel, traj, speed, v_lim, a_lim, j_lim):

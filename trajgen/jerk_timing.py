@@ -20,7 +20,10 @@ segments beside them are planned again.  Rest to rest is always one way, so this
 
 Starting states: ``amax`` at a turn; at a passing knot min(vmax, 2 sqrt(u_k-1 u_k)), u
 the joint's mean speed over each neighbouring segment when that segment takes its
-rest-to-rest time (the slowest joint's).  Nothing here is proven: the caller proves the
+rest-to-rest time (the slowest joint's); then, for a joint that will slow down in a
+segment (see :data:`NEAR_SLOWEST`), scaled so that it could stop from both ends' states
+within the segment's step (:func:`trajgen.scurve.stop_distance`), which spares most of
+the rounds of planning again.  Nothing here is proven: the caller proves the
 plan (limits, jerk, continuity, brackets) and falls back to the zero-acceleration planner
 of :mod:`trajgen.scurve` where this returns None.
 """
@@ -38,11 +41,15 @@ BACKOFF = 0.7
 FLOOR = 0.03
 #: Rounds of planning again at most (each scales some state down; 0.7^10 < FLOOR).
 _ROUNDS = 200
+#: A joint whose rest-to-rest time in a segment is below this fraction of the slowest
+#: joint's starts with states it can stop from within the segment (scaled by
+#: sqrt(step / stopping distances), a few rounds).
+NEAR_SLOWEST = 0.8
+_PRESCALE_ROUNDS = 3
 #: Relative tolerances of the one-way check (velocity) and of the integrated end state.
 _V_TOL = 1e-12
 _END_TOL = 1e-11
 _PHASES = 7
-_PAD = [0.0]                  # a phase of no time after the last: 8 columns for all
 
 
 class _SegmentPlanner:
@@ -58,13 +65,12 @@ class _SegmentPlanner:
         self.inp.max_jerk = jmax.tolist()
         self.inp.minimum_duration = least
         self.out = Trajectory(J)
-        self.refused = [([0.0] * (_PHASES + 1),) * 5] * J
+        self.refused = [([0.0] * _PHASES,) * 2] * J
 
     def __call__(self, p0, v0, a0, p1, v1, a1):
         """(T, phases, planned): the duration (s); per joint its seven phase durations
-        and jerks and the positions, velocities and accelerations at the eight phase
-        boundaries (J lists of (t, j, p, v, a)); and whether Ruckig planned every joint
-        without a brake pre-profile.  (0, zeros, False) where it refuses."""
+        and jerks (J pairs of lists); and whether Ruckig planned every joint without a
+        brake pre-profile.  (0, zeros, False) where it refuses."""
         inp = self.inp
         inp.current_position, inp.current_velocity, inp.current_acceleration = p0, v0, a0
         inp.target_position, inp.target_velocity, inp.target_acceleration = p1, v1, a1
@@ -76,8 +82,7 @@ class _SegmentPlanner:
             return 0.0, self.refused, False
         profiles = self.out.profiles[0]
         planned = not any(pr.brake.duration for pr in profiles)
-        return (self.out.duration,
-                [(pr.t + _PAD, pr.j + _PAD, pr.p, pr.v, pr.a) for pr in profiles], planned)
+        return self.out.duration, [(pr.t, pr.j) for pr in profiles], planned
 
 
 def _starting_states(p, d, sgn, vmax, amax, jmax):
@@ -90,32 +95,46 @@ def _starting_states(p, d, sgn, vmax, amax, jmax):
     passing[1:-1] = (sgn[:-1] == sgn[1:]) & (sgn[1:] != 0)
     ad = np.abs(d)
     with np.errstate(all="ignore"):
-        rest = scurve.rest_to_rest_time(ad, vmax, amax, jmax).max(axis=1)     # (S,)
-        u = np.where(rest[:, None] > 0, ad / rest[:, None], 0.0)
+        each = scurve.rest_to_rest_time(ad, vmax, amax, jmax)                 # (S, J)
+        rest = each.max(axis=1, keepdims=True)                                # (S, 1)
+        u = np.where(rest > 0, ad / rest, 0.0)
     v = np.zeros((K, J))
     a = np.zeros((K, J))
     w = np.minimum(vmax, 2.0 * np.sqrt(u[:-1] * u[1:]))
     v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
     a[1:-1] = np.where(turn[1:-1], -sgn[:-1] * amax, 0.0)
+    # A joint well below its segment's slowest will slow down there: it needs room to
+    # stop from the states at both ends (the slowest ones hardly slow down).
+    slow = each < NEAR_SLOWEST * rest
+    for _ in range(_PRESCALE_ROUNDS):
+        stop = scurve.stop_distance(v, a, amax, jmax)                        # (K, J)
+        need = stop[:-1] + stop[1:]
+        over = slow & (need > ad)
+        if not over.any():
+            break
+        f = np.ones_like(ad)
+        f[over] = np.sqrt(ad[over] / need[over])
+        g = np.ones((K, J))
+        g[:-1] = f
+        g[1:] = np.minimum(g[1:], f)
+        v *= g
+        a *= g
     return v, a, turn | passing
 
 
-def _one_way_failures(p0, d, sgn, v1, a1, phases, vmax, amax):
-    """The phases (t, j, p, v, a) of n segments' moves, each (n, J, 8) (Ruckig's: seven
-    phase durations and jerks then a zero; positions, velocities and accelerations at the
-    eight boundaries) as (t, j, states): states (x, v, a) (n, J, 8), x from the segment's
-    start p0 (n, J); and (n, J) True where a joint moves against the segment's direction
-    sgn (n, J) or misses the end state (d, v1, a1) by more than rounding."""
-    t, j, x, v, a = phases[:, ..., :_PHASES + 1]
-    t, j = t[..., :_PHASES], j[..., :_PHASES]
-    x = x - p0[..., None]
+def _one_way_failures(d, sgn, v0, a0, v1, a1, t, j, vmax, amax):
+    """Phase states (x, v, a) (n, J, 8) of n segments' moves, phases t, j (n, J, 7) from
+    the states v0, a0 (n, J), x from the segment's start; and (n, J) True where a joint
+    moves against the segment's direction sgn (n, J) or misses the end state (d, v1, a1)
+    by more than rounding (Ruckig's own precision is 1e-8 in position)."""
+    states = x, v, a = scurve.phase_states(v0, a0, t, j)
     s = sgn[..., None]
     low = scurve.lowest_velocity(s * v, s * a, t, s * j)
     miss = ((np.abs(x[..., -1] - d) > _END_TOL * (1.0 + np.abs(d)))
             | (np.abs(v[..., -1] - v1) > _END_TOL * (1.0 + vmax))
             | (np.abs(a[..., -1] - a1) > _END_TOL * (1.0 + amax)))
     bad = (low < -_V_TOL * (1.0 + vmax)) | miss | ~np.isfinite(low)
-    return t, j, (x, v, a), (sgn != 0) & bad
+    return states, (sgn != 0) & bad
 
 
 def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
@@ -145,9 +164,10 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
         if plans:
             dur, phases, planned = zip(*plans)
             T[todo] = dur
-            phases = np.array(phases).transpose(2, 0, 1, 3)  # (t, j, p, v, a), (n, J, 8)
-            t[todo], jk[todo], states, bad = _one_way_failures(
-                p[todo], d[todo], sgn[todo], v[todo + 1], a[todo + 1], phases, vmax, amax)
+            tt, jj = np.array(phases).transpose(2, 0, 1, 3)       # (n, J, 7) each
+            t[todo], jk[todo] = tt, jj
+            states, bad = _one_way_failures(d[todo], sgn[todo], v[todo], a[todo],
+                                            v[todo + 1], a[todo + 1], tt, jj, vmax, amax)
             for whole, part in zip(bounds, states):
                 whole[todo] = part
             bad[~np.array(planned)] = True

@@ -86,6 +86,20 @@ def rest_to_rest_time(distance, vmax, amax, jmax):
     return np.where(ad >= d_top, cruise, peak)
 
 
+def stop_distance(speed, acceleration, amax, jmax):
+    """Distance (rad, >= 0) a joint covers before it is at rest, braking within amax and
+    jmax, from a state moving forward: speed |speed| at zero acceleration, or at rest
+    with |acceleration| forward (a turn's state leaving it; arriving is the same in
+    reverse): w t(w) / 2 for the first; alpha^3 / 3 jmax^2 + u t(u) / 2, u = alpha^2 /
+    2 jmax, for the second (the acceleration ramped down, then the pulse that stops u:
+    at least the least).  Broadcasts."""
+    w, al = np.abs(speed), np.abs(acceleration)
+    with np.errstate(all="ignore"):
+        u = al * al / (2.0 * jmax)
+        turn = al ** 3 / (3.0 * jmax * jmax) + 0.5 * u * _pulse(u, amax, jmax)[0]
+        return 0.5 * w * _pulse(w, amax, jmax)[0] + turn
+
+
 # ---------------------------------------------------------------------------- roots
 def _increasing_root(F, lo, hi, *args, guess=None):
     """x in [lo, hi] with F(x, *args) = 0 for F increasing in x, elementwise over the

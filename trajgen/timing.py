@@ -304,17 +304,19 @@ def _proven_through(times, vel, traj, p, speed, v_lim, a_lim, j_lim):
         if speed != 1.0:
             f = 1.0 / speed
             times, vel, traj = times * f, vel / f, stretch(traj, f)
-        report = check_trajectory(traj, None, None, v_lim, a_lim, brackets=False,
-                                  from_rest=True, max_jerk=j_lim, max_acceleration_jump=0.0)
-        if report.count("velocity_jump") or report.count("acceleration_jump"):
+        # one exact check: limits, continuity, and each piece within its own ends
+        report = check_trajectory(traj, None, None, v_lim, a_lim, from_rest=True,
+                                  max_jerk=j_lim, max_acceleration_jump=0.0)
+        if (report.count("velocity_jump") or report.count("acceleration_jump")
+                or report.count("bracket")):
             return None
         if report.hard:                          # a rounding stretch: follow it exactly
             times, vel, traj = _at_speed(times, vel, traj, 1.0, v_lim, a_lim, j_lim)
-            if _discontinuity(traj) is not None:
+            if _discontinuity(traj) is not None or not within_brackets(traj, times, p):
                 return None
     except InputError:
         return None
-    return (times, vel, traj) if within_brackets(traj, times, p) else None
+    return (times, vel, traj) if _knots_within(traj, times, p, 1e-9) else None
 
 
 def _at_speed(times, vel, traj, speed, v_lim, a_lim, j_lim):
@@ -341,18 +343,28 @@ def within_brackets(traj: PiecewiseCubic, times: np.ndarray, positions: np.ndarr
                     tolerance: float = 1e-9) -> bool:
     """Exactly: every piece of ``traj`` between waypoint times (K,) s stays within its
     waypoints' bracket [min(p_k, p_k+1), max(p_k, p_k+1)] (positions (K, J) rad) to
-    ``tolerance`` rad, from each piece's closed-form extrema (a trajectory whose knots
-    include switch times between the waypoints, as the jerk-limited plans' do)."""
+    ``tolerance`` rad (a trajectory whose knots include switch times between the
+    waypoints, as the jerk-limited plans' do): each piece within the range of its own two
+    ends (its closed-form extrema, as the checker's "bracket" rows find them), and every
+    knot's value within its waypoints' bracket."""
     _, crit = traj.critical_points(0)                              # (2, N, J)
     start, end = traj.planes(0)[0], traj.segment_ends(0)
-    hi = np.maximum(np.maximum(start, end), np.maximum(crit[0], crit[1]))
-    lo = np.minimum(np.minimum(start, end), np.minimum(crit[0], crit[1]))
-    mid = 0.5 * (traj.times[:-1] + traj.times[1:])
-    seg = np.clip(np.searchsorted(times, mid, side="right") - 1, 0, len(times) - 2)
+    slack = tolerance * (1.0 + np.maximum(np.abs(start), np.abs(end)))
+    hi = np.maximum(crit[0], crit[1]) <= np.maximum(start, end) + slack
+    lo = np.minimum(crit[0], crit[1]) >= np.minimum(start, end) - slack
+    return bool(hi.all() and lo.all()) and _knots_within(traj, times, positions, tolerance)
+
+
+def _knots_within(traj, times, positions, tolerance) -> bool:
+    """Every knot value of traj (N + 1, J) within the bracket of the waypoint segment
+    (times (K,), positions (K, J)) it lies in, to tolerance (relative to 1 + |p|): with
+    each piece within the range of its ends, the whole curve is within the brackets (a
+    piece's end is the next one's start, to its rounding, which the slack covers)."""
+    seg = np.clip(np.searchsorted(times, traj.times, side="right") - 1, 0, len(times) - 2)
     p0, p1 = positions[seg], positions[seg + 1]
     slack = tolerance * (1.0 + np.maximum(np.abs(p0), np.abs(p1)))
-    return bool((lo >= np.minimum(p0, p1) - slack).all()
-                and (hi <= np.maximum(p0, p1) + slack).all())
+    x = traj.positions
+    return bool(((x >= np.minimum(p0, p1) - slack) & (x <= np.maximum(p0, p1) + slack)).all())
 
 
 def _prove_continuous(traj: PiecewiseCubic, max_velocity, max_acceleration,

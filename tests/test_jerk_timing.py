@@ -351,3 +351,225 @@ def test_limits_too_far_apart_to_stay_continuous_are_refused_not_planned():
     traj = plan_times(p, 2.0, 5.0, max_jerk=5e4, kind="hermite")
     assert check_trajectory(traj, None, None, 2.0, 5.0, max_jerk=5e4,
                             max_acceleration_jump=0.0, from_rest=True).ok
+
+
+# ------------------------------------------------------------------ through waypoints
+def zero_acceleration_duration(p, vmax, amax, jmax):
+    """The jerk-limited plan with every waypoint passed at zero acceleration (the
+    planner before turns kept their acceleration), for comparison."""
+    from trajgen.timing import _hold_segments, _plan_jerk_limited
+
+    p = np.asarray(p, dtype=float)
+    J = p.shape[1]
+    lim = [np.broadcast_to(np.asarray(x, float), (J,)).copy() for x in (vmax, amax, jmax)]
+    with np.errstate(all="ignore"):
+        return _plan_jerk_limited(p, *lim, _hold_segments(p), 0.5, None)[2].duration
+
+
+def through_rest(p, vmax, amax, jmax):
+    """Ruckig visiting the waypoints one rest-to-rest move at a time (s)."""
+    J = p.shape[1]
+    lim = [np.broadcast_to(np.asarray(x, float), (J,)) for x in (vmax, amax, jmax)]
+    return sum(ruckig_duration(a, b, *lim) for a, b in zip(p, p[1:]) if np.any(a != b))
+
+
+def assert_one_way(p, result, n=20001):
+    """Dense sampling: between waypoints every joint's velocity keeps the sign of its
+    step (zero where it keeps its value)."""
+    traj = result.trajectory
+    t = np.linspace(traj.times[0], traj.times[-1], n)
+    k = np.clip(np.searchsorted(result.times, t, side="right") - 1, 0, len(p) - 2)
+    sgn = np.sign(np.diff(p, axis=0))[k]
+    v = traj(t, 1)
+    scale = 1e-9 * (1.0 + np.abs(v).max())
+    assert (sgn * v >= -scale).all()
+    assert (np.abs(v[sgn == 0]) <= scale).all()
+
+
+@st.composite
+def through_problems(draw):
+    """Waypoint sets with turns: random, zig-zags (every joint turns at every waypoint),
+    collinear evenly spaced points (no joint turns), and either with holds and joints
+    that keep their value."""
+    shape = draw(st.sampled_from(["random", "zigzag", "collinear", "mixed"]))
+    K = draw(st.integers(3, 25))
+    J = draw(st.integers(1, 6))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    if shape == "collinear":
+        direction = rng.normal(size=J)
+        p = rng.uniform(-1, 1, J) + np.outer(np.arange(K), direction) * rng.uniform(0.01, 1)
+    elif shape == "zigzag":
+        amp = rng.uniform(0.001, 2.0, J)
+        p = np.outer((-1.0) ** np.arange(K), amp) * rng.uniform(0.5, 1.0, (K, J))
+    else:
+        steps = rng.normal(size=(K - 1, J)) * rng.uniform(0.01, 3.0)
+        if shape == "mixed":
+            steps *= rng.random((K - 1, J)) > 0.3               # joints that keep still
+        p = np.vstack([rng.uniform(-1, 1, J), rng.uniform(-1, 1, J) + np.cumsum(steps, 0)])
+    if K > 4 and draw(st.booleans()):
+        i = int(rng.integers(1, K - 2))
+        p[i + 1] = p[i]                                          # a hold
+    vmax = rng.uniform(0.2, 5.0, J)
+    amax = rng.uniform(0.5, 20.0, J)
+    jmax = amax * rng.uniform(2.0, 30.0, J)
+    return p, vmax, amax, jmax
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(through_problems())
+def test_through_waypoints_is_proven_one_way_and_within_the_limits(problem):
+    """Every plan: the exact checker (velocity, acceleration, jerk, no jumps, from rest),
+    the waypoint brackets exactly, and dense sampling against the limits, the brackets
+    and the direction of each step."""
+    from trajgen.timing import within_brackets
+
+    p, vmax, amax, jmax = problem
+    result = plan(p, vmax, amax, "hermite", max_jerk=jmax)
+    assert_jerk_plan(p, vmax, amax, jmax, result)
+    assert within_brackets(result.trajectory, result.times, p)
+    assert_one_way(p, result)
+
+
+def test_a_joint_turns_at_full_acceleration_and_zero_velocity():
+    """A zig-zag: the joint passes every inner waypoint at rest in velocity but braking /
+    speeding up at amax (jerk-limited, so the acceleration is continuous through it),
+    which the zero-acceleration planner cannot: at least 10 % shorter than it and than
+    Ruckig through rest."""
+    p = np.array([[0.0], [1.0], [0.2], [1.1], [0.0]])
+    vmax, amax, jmax = 4.0, 3.0, 15.0
+    result = plan(p, vmax, amax, "hermite", max_jerk=jmax)
+    assert_jerk_plan(p, vmax, amax, jmax, result)
+    traj = result.trajectory
+    inner = result.times[1:-1]
+    np.testing.assert_allclose(traj(inner, 1), 0.0, atol=1e-12)
+    acc = traj(inner, 2)[:, 0]
+    turn = -np.sign(np.diff(p[:, 0]))[:-1]              # back into the segments
+    np.testing.assert_allclose(acc, turn * amax, rtol=1e-9)
+    assert result.duration <= 0.9 * zero_acceleration_duration(p, vmax, amax, jmax)
+    assert result.duration <= 0.9 * through_rest(p, vmax, amax, jmax)
+
+
+def test_collinear_evenly_spaced_points_pass_at_speed():
+    """Collinear, evenly spaced: no joint turns, so every inner waypoint is passed
+    moving; one way, within the brackets, far shorter than stopping at each."""
+    p = np.outer(np.arange(8.0), [0.3, -0.2, 0.1])
+    vmax, amax, jmax = np.array([1.0, 2.0, 1.5]), np.array([4.0, 5.0, 6.0]), 40.0
+    result = plan(p, vmax, amax, "hermite", max_jerk=jmax)
+    assert_jerk_plan(p, vmax, amax, jmax, result)
+    assert_one_way(p, result)
+    assert (np.abs(result.velocities[1:-1]) > 0).all()
+    assert result.duration <= 0.7 * through_rest(p, vmax, amax, jmax)
+
+
+def test_random_waypoints_beat_ruckig_through_rest():
+    """The benchmark's setting (the wx250s limits, random waypoints in the middle half
+    of each range), smaller: a median under 0.93 x Ruckig through rest and never slower
+    than the zero-acceleration plan by more than 2 %."""
+    from trajgen.robot import load_robot
+
+    robot = load_robot(ROBOT)
+    vmax, amax = robot.max_velocity, robot.max_acceleration
+    rng = np.random.default_rng(7)
+    jmax = amax * rng.uniform(5.0, 10.0, amax.size)
+    mid, half = 0.5 * (robot.lower + robot.upper), 0.25 * (robot.upper - robot.lower)
+    ratios = []
+    for _ in range(12):
+        p = rng.uniform(mid - half, mid + half, (int(rng.integers(4, 12)), amax.size))
+        result = plan(p, vmax, amax, "hermite", max_jerk=jmax)
+        assert_jerk_plan(p, vmax, amax, jmax, result)
+        ratios.append(result.duration / through_rest(p, vmax, amax, jmax))
+        assert result.duration <= 1.02 * zero_acceleration_duration(p, vmax, amax, jmax)
+    assert np.median(ratios) <= 0.93
+
+
+def test_ruckig_phases_become_the_cubic_ruckig_samples():
+    """scurve.phases_to_cubic against Ruckig's own at_time, densely: moves from turning
+    and passing states, every joint's phases in one PiecewiseCubic."""
+    from trajgen.scurve import phase_states, phases_to_cubic
+
+    from ruckig import RuckigError
+
+    rng = np.random.default_rng(11)
+    J = 4
+    vmax, amax = np.full(J, 3.0), np.array([4.0, 6.0, 8.0, 10.0])
+    jmax = 8.0 * amax
+    compared = 0
+    for _ in range(30):
+        p0, step = rng.uniform(-1, 1, J), rng.normal(size=J) * rng.uniform(0.05, 2.0)
+        s = np.sign(step)
+        v0 = s * rng.uniform(0, 1, J) * vmax * (rng.random(J) < 0.5)
+        a0 = np.where(v0 == 0, s * rng.uniform(0, 1, J) * amax, 0.0)
+        v1 = s * rng.uniform(0, 1, J) * vmax * (rng.random(J) < 0.5)
+        a1 = np.where(v1 == 0, -s * rng.uniform(0, 1, J) * amax, 0.0)
+        inp = InputParameter(J)
+        inp.current_position, inp.current_velocity = p0.tolist(), v0.tolist()
+        inp.current_acceleration = a0.tolist()
+        inp.target_position, inp.target_velocity = (p0 + step).tolist(), v1.tolist()
+        inp.target_acceleration = a1.tolist()
+        inp.max_velocity, inp.max_acceleration = vmax.tolist(), amax.tolist()
+        inp.max_jerk = jmax.tolist()
+        out = Trajectory(J)
+        try:
+            if Ruckig(J).calculate(inp, out) not in (Result.Working, Result.Finished):
+                continue
+        except RuckigError:                  # states Ruckig refuses (beyond vmax)
+            continue
+        t = np.array([pr.t for pr in out.profiles[0]])[None]
+        j = np.array([pr.j for pr in out.profiles[0]])[None]
+        states = phase_states(v0[None], a0[None], t, j)
+        traj = phases_to_cubic(np.vstack([p0, p0 + step]), states, t, j,
+                               np.array([0.0, out.duration]), None)
+        ts = np.linspace(0.0, out.duration, 2001)
+        theirs = np.array([out.at_time(x) for x in ts])            # (N, 3, J)
+        for derivative in range(3):
+            np.testing.assert_allclose(traj(ts, derivative), theirs[:, derivative],
+                                       atol=1e-9 * (1 + np.abs(theirs[:, derivative]).max()))
+        compared += 1
+    assert compared >= 20
+
+
+def test_stop_distance_bounds_ruckigs_brake():
+    """scurve.stop_distance against Ruckig braking to rest (its velocity interface):
+    equal from a speed at zero acceleration, at least Ruckig's from a turn's state."""
+    from ruckig import ControlInterface
+
+    from trajgen.scurve import stop_distance
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        amax = rng.uniform(0.5, 20.0)
+        jmax = amax * rng.uniform(2.0, 30.0)
+        w = rng.uniform(0, 3.0) if rng.random() < 0.5 else 0.0
+        alpha = rng.uniform(0, amax) if w == 0.0 else 0.0
+        inp = InputParameter(1)
+        inp.control_interface = ControlInterface.Velocity
+        inp.current_position, inp.current_velocity = [0.0], [w]
+        inp.current_acceleration = [alpha]
+        inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [10.0], [amax], [jmax]
+        out = Trajectory(1)
+        assert Ruckig(1).calculate(inp, out) in (Result.Working, Result.Finished)
+        theirs = out.at_time(out.duration)[0][0]
+        ours = float(stop_distance(w, alpha, amax, jmax))
+        if alpha == 0.0:
+            assert ours == pytest.approx(theirs, rel=1e-9, abs=1e-15)
+        else:
+            assert theirs <= ours * (1 + 1e-9) + 1e-15
+
+
+def test_within_brackets_is_exact_between_switch_knots():
+    """A piece leaving its waypoints' bracket inside (an interior peak) or a switch knot
+    outside it is found; a curve that touches the bracket is not."""
+    from trajgen.timing import within_brackets
+
+    times, p = np.array([0.0, 1.0]), np.array([[0.0], [1.0]])
+    knots = np.array([0.0, 0.5, 1.0])
+    inside = trajgen.hermite(knots, np.array([[0.0], [0.6], [1.0]]), np.ones((3, 1)))
+    assert within_brackets(inside, times, p)
+    knot_out = trajgen.hermite(knots, np.array([[0.0], [1.001], [1.0]]),
+                               np.zeros((3, 1)))
+    assert not within_brackets(knot_out, times, p)
+    peak = trajgen.hermite(knots, np.array([[0.0], [0.99], [1.0]]),
+                           np.array([[0.0], [1.0], [0.0]]))         # peaks near 1.02
+    assert peak(np.linspace(0.5, 1.0, 1001)).max() > 1.0
+    assert not within_brackets(peak, times, p)

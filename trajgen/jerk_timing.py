@@ -170,8 +170,15 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
                                             v[todo + 1], a[todo + 1], tt, jj, vmax, amax)
             for whole, part in zip(bounds, states):
                 whole[todo] = part
-            bad[~np.array(planned)] = True
             failed[todo] = bad & (sgn[todo] != 0)
+            refused = todo[~np.array(planned)]
+            if refused.size:
+                # Ruckig refused the segment (or braked first): the joints not at rest at
+                # its ends are to blame, every moving joint where none is
+                live = movable & (scale > 0)
+                blame = live[refused] | live[refused + 1]
+                blame |= ~blame.any(axis=1, keepdims=True)
+                failed[refused] = blame & (sgn[refused] != 0)
         if not failed.any():
             break
         seg, joint = np.nonzero(failed)

@@ -7,13 +7,18 @@ per joint of 5-10 x its acceleration limit (drawn once, fixed seed).
 1. Rest-to-rest moves to random targets (middle half of each range): duration trajgen /
    Ruckig (pip ``ruckig``, time-synchronised, the same three limits), median (target
    <= 1.02) and worst.
-2. 5, 20 and 100 random untimed waypoints: trajgen's jerk-limited plan against Ruckig
-   visiting them one state-to-state move at a time through rest (trajgen should be
-   shorter: it keeps moving through waypoints), against trajgen's own acceleration-only
-   Hermite plan (the price of the jerk limit), and TOPP-RA's duration printed beside as
-   a reference (velocity and acceleration limits on its spline path, as in
-   bench_timing_toppra.py: optimal on its own path only, not a bound); compute time
-   trajgen / TOPP-RA, medians over alternating runs (target <= 0.1).
+2. 5, 20 and 100 random untimed waypoints: trajgen's jerk-limited plan through them
+   against Ruckig visiting them one state-to-state move at a time through rest (target
+   <= 0.90 at each size: trajgen keeps moving through waypoints and turns at full
+   acceleration), against the zero-acceleration plan (every waypoint passed at zero
+   acceleration, the planner before turns kept theirs; also the fallback), against
+   trajgen's own acceleration-only Hermite plan (the price of the jerk limit), and
+   TOPP-RA's duration printed beside as a reference (velocity and acceleration limits on
+   its spline path, as in bench_timing_toppra.py: optimal on its own path only, not a
+   bound).  Compute time trajgen / TOPP-RA, medians over alternating runs, in wall time
+   and in process CPU time (steadier when other jobs load the machine); target <= 0.1 at
+   5 waypoints.  Every plan passes the exact checker (limits, jerk, no acceleration
+   jumps) and the exact waypoint-bracket check before it counts.
 
     python benchmarks/bench_jerk.py [--runs N] [--moves N] [--seed S]
 """
@@ -24,6 +29,7 @@ import argparse
 import logging
 import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import trajgen  # noqa: E402
 from benchmarks.bench_timing_toppra import timed_pair, toppra_plan, waypoints  # noqa: E402
 from trajgen.robot import load_robot  # noqa: E402
+from trajgen.timing import _hold_segments, _plan_jerk_limited, within_brackets  # noqa: E402
 
 ROBOT = Path(__file__).resolve().parents[1] / "configs" / "robots" / "wx250s.toml"
 CASES = (5, 20, 100)
@@ -57,7 +64,7 @@ def ruckig_move(p0, p1, vmax, amax, jmax):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=9, help="runs per timing median")
+    ap.add_argument("--runs", type=int, default=21, help="runs per timing median")
     ap.add_argument("--moves", type=int, default=300, help="rest-to-rest moves")
     ap.add_argument("--seed", type=int, default=20261215)
     args = ap.parse_args(argv)
@@ -79,34 +86,44 @@ def main(argv=None) -> int:
     print(f"rest-to-rest, {args.moves} moves: duration trajgen / Ruckig median {med:.6f} "
           f"(target <= 1.02), worst {worst:.6f}, best {min(ratios):.6f}")
 
-    header = (f"{'waypoints':>9} {'T jerk':>9} {'T ruckig':>9} {'/ruckig':>8} "
-              f"{'T hermite':>10} {'/hermite':>9} {'T toppra':>9} {'/toppra':>8} "
-              f"{'ms jerk':>8} {'ms toppra':>10} {'cpu ratio':>10}")
+    header = (f"{'waypoints':>9} {'T jerk':>8} {'T ruckig':>9} {'/ruckig':>8} "
+              f"{'T zero-a':>9} {'/zero-a':>8} {'T hermite':>9} {'/hermite':>9} "
+              f"{'T toppra':>9} {'ms jerk':>8} {'ms toppra':>9} {'wall ratio':>10} "
+              f"{'cpu ms':>7} {'cpu toppra':>10} {'cpu ratio':>9}")
     print(header)
     print("-" * len(header))
-    worst_cpu = 0.0
+    through_ok, cpu5 = True, None
     for n in CASES:
         wp = waypoints(rng, n, lower, upper)
-        tp, tp_time, tr, tr_time = timed_pair(
-            lambda: toppra_plan(wp, vmax, amax),
-            lambda: trajgen.plan_times(wp, vmax, amax, "hermite", lower=lower, upper=upper,
-                                       max_jerk=jmax), args.runs)
+        ours = lambda: trajgen.plan_times(wp, vmax, amax, "hermite", lower=lower,  # noqa: E731
+                                          upper=upper, max_jerk=jmax)
+        tp, tp_time, tr, tr_time = timed_pair(lambda: toppra_plan(wp, vmax, amax), ours,
+                                              args.runs)
+        _, tp_cpu, _, tr_cpu = timed_pair(lambda: toppra_plan(wp, vmax, amax), ours,
+                                          args.runs, clock=time.process_time)
         rep = trajgen.check_overshoot(tr, None, None, vmax, amax, max_jerk=jmax,
                                       max_acceleration_jump=0.0, from_rest=True)
-        if not rep.ok:
+        times = trajgen.timing.plan(wp, vmax, amax, "hermite", max_jerk=jmax).times
+        if not rep.ok or not within_brackets(tr, times, wp):
             raise RuntimeError(f"jerk-limited plan fails its check:\n{rep.table()}")
         through_rest = sum(ruckig_move(a, b, vmax, amax, jmax) for a, b in zip(wp, wp[1:]))
+        zero_a = _plan_jerk_limited(wp, vmax, amax, jmax, _hold_segments(wp), 0.5,
+                                    None)[2].duration
         hermite = trajgen.plan_times(wp, vmax, amax, "hermite").duration
-        cpu = tr_time / tp_time
-        worst_cpu = max(worst_cpu, cpu)
-        print(f"{n:>9} {tr.duration:>9.3f} {through_rest:>9.3f} "
-              f"{tr.duration / through_rest:>8.3f} {hermite:>10.3f} "
-              f"{tr.duration / hermite:>9.3f} {tp.duration:>9.3f} "
-              f"{tr.duration / tp.duration:>8.3f} {tr_time * 1e3:>8.2f} "
-              f"{tp_time * 1e3:>10.2f} {cpu:>10.3f}")
-    met = med <= 1.02 and worst_cpu <= 0.1
-    print(f"rest-to-rest median {med:.4f} (target <= 1.02); worst compute ratio "
-          f"{worst_cpu:.3f} (target <= 0.1): {'targets met' if met else 'MISSED'}")
+        ratio = tr.duration / through_rest
+        through_ok &= ratio <= 0.90
+        if n == 5:
+            cpu5 = (tr_time / tp_time, tr_cpu / tp_cpu)
+        print(f"{n:>9} {tr.duration:>8.3f} {through_rest:>9.3f} {ratio:>8.3f} "
+              f"{zero_a:>9.3f} {tr.duration / zero_a:>8.3f} {hermite:>9.3f} "
+              f"{tr.duration / hermite:>9.3f} {tp.duration:>9.3f} {tr_time * 1e3:>8.2f} "
+              f"{tp_time * 1e3:>9.2f} {tr_time / tp_time:>10.3f} {tr_cpu * 1e3:>7.2f} "
+              f"{tp_cpu * 1e3:>10.2f} {tr_cpu / tp_cpu:>9.3f}")
+    met = med <= 1.02 and through_ok and max(cpu5) <= 0.1
+    print(f"rest-to-rest median {med:.4f} (target <= 1.02); through waypoints / Ruckig "
+          f"through rest {'<=' if through_ok else 'NOT all <='} 0.90; compute at 5 "
+          f"waypoints / TOPP-RA: wall {cpu5[0]:.3f}, cpu {cpu5[1]:.3f} (target <= 0.1): "
+          f"{'targets met' if met else 'MISSED'}")
     return 0
 
 

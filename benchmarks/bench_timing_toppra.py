@@ -61,16 +61,17 @@ def sampled_excess(traj, vmax, amax, step=1e-3):
     return max(float(ev), 0.0), max(float(ea), 0.0)
 
 
-def timed_pair(fa, fb, runs):
-    """Median wall times of fa and fb, run alternately so machine load hits both alike:
-    (result a, seconds a, result b, seconds b)."""
+def timed_pair(fa, fb, runs, clock=time.perf_counter):
+    """Median times of fa and fb on ``clock`` (wall time by default; time.process_time
+    counts only this process's CPU, steadier on a loaded machine), run alternately so
+    machine load hits both alike: (result a, seconds a, result b, seconds b)."""
     ta, tb = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0 = clock()
         a = fa()
-        t1 = time.perf_counter()
+        t1 = clock()
         b = fb()
-        t2 = time.perf_counter()
+        t2 = clock()
         ta.append(t1 - t0)
         tb.append(t2 - t1)
     return a, statistics.median(ta), b, statistics.median(tb)

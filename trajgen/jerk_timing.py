@@ -155,7 +155,7 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
     jk = np.zeros((S, J, _PHASES))
     bounds = tuple(np.zeros((S, J, _PHASES + 1)) for _ in range(3))  # phase states
     failed = np.zeros((S, J), dtype=bool)
-    todo = np.flatnonzero(~holds)
+    todo = np.nonzero(~holds)[0]
     for _ in range(_ROUNDS):
         v, a = v_start * scale, a_start * scale
         v_rows, a_rows = v.tolist(), a.tolist()
@@ -166,13 +166,13 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
             T[todo] = dur
             tt, jj = np.array(phases).transpose(2, 0, 1, 3)       # (n, J, 7) each
             t[todo], jk[todo] = tt, jj
-            states, bad = _one_way_failures(d[todo], sgn[todo], v[todo], a[todo],
-                                            v[todo + 1], a[todo + 1], tt, jj, vmax, amax)
+            states, failed[todo] = _one_way_failures(d[todo], sgn[todo], v[todo], a[todo],
+                                                     v[todo + 1], a[todo + 1], tt, jj, vmax,
+                                                     amax)
             for whole, part in zip(bounds, states):
                 whole[todo] = part
-            failed[todo] = bad & (sgn[todo] != 0)
-            refused = todo[~np.array(planned)]
-            if refused.size:
+            if not all(planned):
+                refused = todo[~np.array(planned)]
                 # Ruckig refused the segment (or braked first): the joints not at rest at
                 # its ends are to blame, every moving joint where none is
                 live = movable & (scale > 0)
@@ -194,7 +194,7 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
         dirty[knots] = True
         dirty[knots - 1] = True                  # knot 0 never moves: no wrap to -1
         dirty = dirty[:S] & ~holds
-        todo = np.flatnonzero(dirty)
+        todo = np.nonzero(dirty)[0]
     else:
         return None
     # a joint that keeps its value in a segment (every joint, at a hold) stays put

@@ -484,11 +484,13 @@ def phases_to_cubic(p, states, t, j, starts, names, kind="jerk_limited") -> Piec
     seg, tau, tau_m = piece_segments(knots, starts)
     # each piece from the phase at its midpoint (the last phase takes what is left)
     phase = np.sum(tau_m[:, None, None] >= bounds[seg][..., :-1], axis=-1)    # (N, J)
-    at = np.concatenate([np.zeros((S, J, 1)), bounds[..., :-1]], axis=-1)      # starts
-    idx = (seg[:, None] * J + np.arange(J)[None, :]) * n + phase
-    pick = lambda arr: arr[..., :n].reshape(-1).take(idx)  # noqa: E731
-    dt = tau[:, None] - pick(at)
-    X, V, A, Jk = pick(x_b), pick(v_b), pick(a_b), pick(j)
+    row = seg[:, None] * J + np.arange(J)[None, :]                         # (N, J)
+    at = row * n + phase                  # the phase of each piece in (S, J, n) arrays
+    Jk = j.reshape(-1).take(at)
+    start = at - 1                        # ... and the time it starts at (0 for the first)
+    dt = tau[:, None] - np.where(phase > 0, bounds.reshape(-1).take(start), 0.0)
+    at += row                             # ... and its start's state in (S, J, n + 1)
+    X, V, A = (b.reshape(-1).take(at) for b in (x_b, v_b, a_b))
     coeffs = np.empty((knots.size - 1, 4, J))
     coeffs[:, 0] = p[:-1][seg] + X + dt * (V + dt * (0.5 * A + dt * Jk / 6.0))
     coeffs[:, 1] = V + dt * (A + 0.5 * dt * Jk)

@@ -185,7 +185,10 @@ def test_sim_loads_no_trajgen_backend_or_command():
 #: trajgen's numeric core: the math, the representation, the check, repairs and timing
 CORE = ("trajgen.kernels", "trajgen.piecewise", "trajgen.splines", "trajgen.check",
         "trajgen.repair", "trajgen.timing", "trajgen.retiming", "trajgen.keyframes",
-        "trajgen.bounds", "trajgen.validate", "trajgen.scurve")
+        "trajgen.bounds", "trajgen.validate", "trajgen.scurve", "trajgen.jerk_timing")
+#: Where the core may import Ruckig (issue 21): the jerk-limited timing through waypoints
+#: plans each segment on it; nowhere else in the core.
+MAY_IMPORT_RUCKIG = {"trajgen.jerk_timing"}
 
 
 def _runtime_imports(path: Path) -> set[str]:
@@ -212,8 +215,9 @@ def test_the_numeric_core_imports_only_numpy_and_trajgen_errors():
     modules = _modules()
     offences = []
     for name in CORE:
+        also = {"ruckig"} if name in MAY_IMPORT_RUCKIG else set()
         for target in sorted(_runtime_imports(modules[name])):
-            if target not in allowed and target.split(".")[0] not in stdlib:
+            if target not in allowed | also and target.split(".")[0] not in stdlib:
                 offences.append(f"{name} imports {target}")
     assert not offences, "\n".join(offences)
 

@@ -211,15 +211,20 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     2 K J rounds.  Each joint moves monotonically between waypoints, so it never leaves
     a keyframe bracket or the joint limits.
 
-    max_jerk (rad/s^3, scalar or (J,), positive and finite; kind = "hermite" only): the
-    same planner with jerk-limited (S-curve) profiles of :mod:`trajgen.scurve` instead
-    of accelerate / cruise / decelerate: every waypoint is passed at zero acceleration,
-    each speed change is an acceleration pulse ramping at +-max_jerk (with a plateau at
-    max_acceleration where it is long enough), so the acceleration is continuous
-    everywhere and |jerk| <= max_jerk; waypoint speeds are chosen as above (safe speeds:
-    w0 t(w0) + w1 t(w1) <= d_k, t the pulse time), each joint still moves monotonically
-    between waypoints.  The trajectory's kind is "jerk_limited"; the speed factor
-    scales jerks by speed^3.  The exact checker proves jerk too.
+    max_jerk (rad/s^3, scalar or (J,), positive and finite; kind = "hermite" only):
+    :func:`trajgen.jerk_timing.plan_through`: a joint that turns at a waypoint passes it
+    at zero velocity with up to max_acceleration pointing back into both segments, one
+    that keeps its direction passes it moving at zero acceleration, and each segment is
+    Ruckig's time-synchronised jerk-limited move between those states (states scaled
+    down where a joint would not move one way); the acceleration is continuous
+    everywhere, |jerk| <= max_jerk, and each joint moves monotonically between waypoints.
+    Proven by the exact checker: limits, jerk, no velocity or acceleration jump, and the
+    waypoint brackets exactly (:func:`within_brackets`).  Where that proof fails (float64
+    at limits of wildly different scale), the zero-acceleration planner runs instead:
+    the Hermite planner above with S-curve profiles of :mod:`trajgen.scurve` (every
+    waypoint at zero acceleration, each speed change a pulse ramping at +-max_jerk,
+    safe speeds w0 t(w0) + w1 t(w1) <= d_k, t the pulse time).  The trajectory's kind is
+    "jerk_limited"; the speed factor scales jerks by speed^3.
     """
     p = _waypoints(positions)
     K, J = p.shape

@@ -85,9 +85,10 @@ class _SegmentPlanner:
         return self.out.duration, [(pr.t, pr.j) for pr in profiles], planned
 
 
-def _starting_states(p, d, sgn, vmax, amax, jmax):
+def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
     """(v, a, movable) (K, J): the states to try first, signed, and where they may be
-    scaled (turning and passing knots)."""
+    scaled (turning and passing knots); each (S, J): the joints' rest-to-rest times
+    (computed here where not given)."""
     K, J = p.shape
     turn = np.zeros((K, J), dtype=bool)
     turn[1:-1] = sgn[:-1] * sgn[1:] < 0
@@ -95,7 +96,8 @@ def _starting_states(p, d, sgn, vmax, amax, jmax):
     passing[1:-1] = (sgn[:-1] == sgn[1:]) & (sgn[1:] != 0)
     ad = np.abs(d)
     with np.errstate(all="ignore"):
-        each = scurve.rest_to_rest_time(ad, vmax, amax, jmax)                 # (S, J)
+        if each is None:
+            each = scurve.rest_to_rest_time(ad, vmax, amax, jmax)             # (S, J)
         rest = each.max(axis=1, keepdims=True)                                # (S, 1)
         u = np.where(rest > 0, ad / rest, 0.0)
     v = np.zeros((K, J))
@@ -137,16 +139,17 @@ def _one_way_failures(d, sgn, v0, a0, v1, a1, t, j, vmax, amax):
     return states, (sgn != 0) & bad
 
 
-def plan_through(p, vmax, amax, jmax, holds, hold, least, names):
+def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
     """Times (K,) s, waypoint velocities (K, J) rad/s and the PiecewiseCubic (kind
     "jerk_limited") through waypoints p (K, J) under the limits (J,), holds (S,) lasting
     ``hold`` s, moving segments at least ``least`` s; None where some joint cannot be
-    planned one way even from rest to rest (the caller falls back)."""
+    planned one way even from rest to rest (the caller falls back).  rest (S, J): the
+    joints' rest-to-rest times (:func:`trajgen.scurve.rest_to_rest_time`), if known."""
     K, J = p.shape
     S = K - 1
     d = np.diff(p, axis=0)
     sgn = np.sign(d)
-    v_start, a_start, movable = _starting_states(p, d, sgn, vmax, amax, jmax)
+    v_start, a_start, movable = _starting_states(p, d, sgn, vmax, amax, jmax, rest)
     scale = np.ones((K, J))
     planner = _SegmentPlanner(J, vmax, amax, jmax, least)
     p_rows = p.tolist()

@@ -105,17 +105,16 @@ def _check_inside(p, lower, upper, names):
                              expected=f"{bound_text} ({side} limit)")
 
 
-def _check_length(p, v_lim, a_lim, holds, hold, j_lim=None) -> None:
+def _check_length(p, v_lim, a_lim, holds, hold, jerk_times=None) -> None:
     """Refuse a plan longer than MAX_DURATION_S before computing it, from the
     rest-to-rest duration of each move (a plan's own scale; the jerk-limited one too
-    where j_lim is given): a longer one is no motion to stream, and its arithmetic could
-    leave float64."""
+    where its times (S, J) at these limits are given): a longer one is no motion to
+    stream, and its arithmetic could leave float64."""
     with np.errstate(all="ignore"):
         d = np.diff(p, axis=0)[~holds]
         moves = _rest_to_rest(d, v_lim, a_lim)
-        if j_lim is not None and d.size:
-            moves = np.maximum(moves, np.max(scurve.rest_to_rest_time(d, v_lim, a_lim,
-                                                                      j_lim), axis=-1))
+        if jerk_times is not None and d.size:
+            moves = np.maximum(moves, np.max(jerk_times[~holds], axis=-1))
         total = float(np.sum(moves)) + hold * int(np.count_nonzero(holds))
     if not total <= MAX_DURATION_S:
         raise InputError(f"the motion would take about {total:.3g} s", key="positions",
@@ -251,7 +250,13 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
         v_lim, a_lim = vmax * speed, amax * speed * speed
         j_lim = None if jmax is None else jmax * speed ** 3
     holds = _hold_segments(p)
-    _check_length(p, v_lim, a_lim, holds, hold, j_lim)
+    # jerk-limited rest-to-rest times (S, J) at full speed: the length check's (at the
+    # speed's limits they are these / speed, the scaling law) and the planner's
+    rest = None
+    if jmax is not None:
+        with np.errstate(all="ignore"):
+            rest = scurve.rest_to_rest_time(np.diff(p, axis=0), vmax, amax, jmax)
+    _check_length(p, v_lim, a_lim, holds, hold, None if rest is None else rest / speed)
     # The plan is made at full speed and stretched by 1 / speed, coefficient by
     # coefficient: planning at the slower limits is the same in exact arithmetic, but not
     # in float64 (the planners' floors, _MIN_STEP and the knot merges, are absolute, and
@@ -279,7 +284,7 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
         # Through the waypoints at non-zero acceleration where a joint turns, where that
         # plan is proven continuous and within the waypoint brackets; else every waypoint
         # at zero acceleration, as before.
-        out = _plan_jerk_through(p, vmax, amax, jmax, holds, hold_full, joint_names)
+        out = _plan_jerk_through(p, vmax, amax, jmax, holds, hold_full, joint_names, rest)
         if out is not None:
             out = _proven_through(*out, p, speed, v_lim, a_lim, j_lim)
         if out is None:
@@ -291,12 +296,12 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     return TimingPlan(*out)
 
 
-def _plan_jerk_through(p, vmax, amax, jmax, holds, hold, names):
+def _plan_jerk_through(p, vmax, amax, jmax, holds, hold, names, rest):
     """:func:`trajgen.jerk_timing.plan_through`, or None where it finds no plan (or
     float64 cannot make one)."""
     try:
         return jerk_timing.plan_through(p, vmax, amax, jmax, holds, hold, _MIN_STEP,
-                                        names)
+                                        names, rest)
     except InputError:
         return None
 

@@ -65,14 +65,15 @@ def _burn(stop) -> None:
         x = (x * 1103515245 + 12345) & 0xFFFFFFFF
 
 
-def session(robot, seconds: float, variant: str, spin: float, wait_ready: bool) -> dict:
+def session(robot, seconds: float, variant: str, spin: float, wait_ready: bool,
+            realtime: bool) -> dict:
     backend = MujocoBackend(robot, rate_hz=RATE, clock="realtime")
     mid = 0.5 * (robot.lower + robot.upper)
     amp = 0.08 * (robot.upper - robot.lower)
     fault = None
     refused = 0
     try:
-        with live(backend, robot, max_gap_s=0.1, spin_s=spin,
+        with live(backend, robot, max_gap_s=0.1, spin_s=spin, realtime_priority=realtime,
                   planning_process=variant == "process") as arm:
             worker = arm.trajectory.planning_process
             if wait_ready and worker is not None:
@@ -104,7 +105,8 @@ def session(robot, seconds: float, variant: str, spin: float, wait_ready: bool) 
     return {"ticks": int(last - first), "late": int(late[0]), "skipped": int(skipped[0]),
             "start": int(late[1] + skipped[1]), "start_ticks": int(first),
             "p99_us": arm.result.stats.lateness_us["p99"],
-            "fault": fault, "refused": refused, "plans": arm.trajectory.planning_summary()}
+            "fault": fault, "refused": refused, "plans": arm.trajectory.planning_summary(),
+            "scheduling": arm._streamer.scheduling.note}
 
 
 def main() -> None:
@@ -121,6 +123,9 @@ def main() -> None:
     parser.add_argument("--interval", type=float, default=base.SWITCH_INTERVAL_S,
                         help="the switch interval while the backend is open, s (default: "
                              "trajgen's; 0.005 is Python's)")
+    parser.add_argument("--no-realtime", action="store_true",
+                        help="keep the streaming thread at normal priority (by default it "
+                             "asks for SCHED_FIFO, as a live session does)")
     parser.add_argument("--wait-ready", action="store_true",
                         help="follow only once the planning process is ready (even past "
                              "the session's own wait for it)")
@@ -147,11 +152,14 @@ def main() -> None:
     try:
         for i in range(args.sessions):
             for v in variants[i % len(variants):] + variants[:i % len(variants)]:
-                rows[v].append(session(robot, args.seconds, v, args.spin, args.wait_ready))
+                rows[v].append(session(robot, args.seconds, v, args.spin, args.wait_ready,
+                                       not args.no_realtime))
     finally:
         stop.set()
         for p in burners:
             p.join(5)
+    notes = sorted({x["scheduling"] for r in rows.values() for x in r})
+    print(f"streaming thread: {'; '.join(notes)}")
     totals = {}
     for v in variants:
         r = rows[v]

@@ -41,6 +41,7 @@ from trajgen.backends.base import Backend, Status
 from trajgen.errors import InputError, TrajgenError
 from trajgen.log import (FAULT, LATE, MOTION, REST, SETTLE, SKIPPED, LiveLog, LogWriter,
                          in_tick_order)
+from trajgen.realtime import NORMAL, Scheduling, ceiling, permitted, realtime_priority
 from trajgen.robot import Robot
 from trajgen.stream import StopSignals, StreamResult, StreamStats, Streamer, wait_until
 
@@ -95,14 +96,19 @@ class LiveStreamer:
     log_path      .csv or .npz, written as the session goes (None: kept in memory only)
     flush_every   ticks between two appends to the log file
     step_margin, max_gap_s, path_tolerance, goal_tolerance, goal_time, late_tolerance,
-    spin_s        as for :class:`~trajgen.stream.Streamer`
+    spin_s        as for :class:`~trajgen.stream.Streamer` (no spin under SCHED_FIFO)
+    realtime_priority  on the realtime clock, the thread asks for SCHED_FIFO where the
+                  backend allows it (:attr:`~trajgen.backends.base.Backend.realtime_scheduling`)
+                  and the system permits it (:func:`trajgen.realtime.realtime_priority`);
+                  what it got is :attr:`scheduling`
     """
 
     def __init__(self, backend: Backend, robot: Robot, trajectory, *,
                  log_path: str | Path | None = None, flush_every: int = FLUSH_EVERY,
                  step_margin: float = 0.05, max_gap_s: float = 0.1, path_tolerance=None,
                  goal_tolerance=None, goal_time: float | None = None,
-                 late_tolerance: float = 0.25, spin_s: float = 0.001):
+                 late_tolerance: float = 0.25, spin_s: float = 0.001,
+                 realtime_priority: bool = True):
         self.checks = Streamer(backend, robot, step_margin=step_margin, max_gap_s=max_gap_s,
                                path_tolerance=path_tolerance, goal_tolerance=goal_tolerance,
                                goal_time=goal_time, late_tolerance=late_tolerance,
@@ -117,6 +123,10 @@ class LiveStreamer:
         self.log = LiveLog(self.joint_names, self.rate_hz)
         self.writer = None if log_path is None else LogWriter(log_path, self.log)
         self.flush_every = max(1, int(flush_every))
+        self.realtime_priority = bool(realtime_priority)
+        #: how the streaming thread is scheduled (:class:`~trajgen.realtime.Scheduling`),
+        #: set when it starts
+        self.scheduling: Scheduling = NORMAL
         self._cond = threading.Condition()
         self._allowed = 0            # lockstep: ticks below this may be streamed
         self._ending = False         # come to rest, then end
@@ -200,9 +210,37 @@ class LiveStreamer:
     def alive(self) -> bool:
         return not self.finished
 
+    def command_priority(self):
+        """A context for a command run by another thread of this process while the
+        stream runs: under SCHED_FIFO just below the streaming thread's priority when
+        that has it (:func:`trajgen.realtime.ceiling`: a preempted thread holding the
+        interpreter's lock would hold up the ticks), else nothing changes."""
+        sched = self.scheduling
+        if not sched.realtime or self.finished:
+            return contextlib.nullcontext(False)
+        return ceiling(max(1, sched.priority - 1))
+
     # -- the thread ------------------------------------------------------------------
+    def _schedule(self) -> None:
+        """On the realtime clock, this thread under SCHED_FIFO where the backend and the
+        system allow it (:mod:`trajgen.realtime`: on a busy machine the normal policy
+        leaves it waiting for a CPU past its ticks, planning or not)."""
+        if self.lockstep:
+            self.scheduling = Scheduling("normal", None, "normal scheduling: the lockstep "
+                                                         "clock has no deadlines")
+        elif not self.realtime_priority:
+            self.scheduling = Scheduling("normal", None, "normal scheduling: realtime "
+                                                         "priority not asked for")
+        elif not getattr(self.backend, "realtime_scheduling", False):
+            self.scheduling = Scheduling(
+                "normal", None, f"normal scheduling: backend {self.backend.name!r} does "
+                                "not take realtime priority (its reads and writes may poll)")
+        else:
+            self.scheduling = realtime_priority()
+
     def _run(self) -> None:
         try:
+            self._schedule()
             self._loop()
         except BaseException as exc:          # a bug or an unexpected backend exception
             self.error = exc
@@ -227,7 +265,9 @@ class LiveStreamer:
         backend, checks, traj, log = self.backend, self.checks, self.trajectory, self.log
         read, write = backend.read, backend.write
         period, lockstep = self.period, self.lockstep
-        perf, sleep, spin = time.perf_counter, time.sleep, checks.spin_s
+        perf, sleep = time.perf_counter, time.sleep
+        # under SCHED_FIFO the sleep ends on time; a spin would hold a CPU from everyone
+        spin = 0.0 if self.scheduling.realtime else checks.spin_s
         late_after = checks.late_tolerance * period
         budget = checks.step_budget
         path_tol, goal_tol = checks.path_tolerance, checks.goal_tolerance
@@ -471,7 +511,8 @@ class Arm:
             if not self._streamer.finished:     # braking after a stall: still logged
                 self.trajectory.record_refusal(kind, str(exc))
             raise
-        return getattr(self.trajectory, kind)(*args)
+        with self._streamer.command_priority():
+            return getattr(self.trajectory, kind)(*args)
 
     def move_to(self, positions: npt.ArrayLike | dict, duration: float | None = None):
         """Go to ``positions`` and come to rest there, from the state at the switch tick;
@@ -622,9 +663,15 @@ def start_session(backend: Backend, robot: Robot, *, lookahead_s: float | None =
                                 clock=clock if realtime else None, **traj_options)
     if realtime if planning_process is None else planning_process:
         # planning in this process would hold the GIL from the stream: in another one
-        # (lockstep sessions wait for their plans anyway, deterministic and fast here)
+        # (lockstep sessions wait for their plans anyway, deterministic and fast here).
+        # Niced, so that the stream comes first, unless the stream will be under
+        # SCHED_FIFO, which puts it first whatever the planner's niceness: a niced
+        # planner on a busy machine then only answers too late (past its timeout the
+        # plans are made here, measured: half of them at load 12)
         signals = StopSignals.active()
-        trajectory.start_planning_process().wait_ready(
+        first = (realtime and options.get("realtime_priority", True)
+                 and getattr(backend, "realtime_scheduling", False) and permitted())
+        trajectory.start_planning_process(nice=0 if first else None).wait_ready(
             PLANNER_START_WAIT_S,
             cancel=None if signals is None else lambda: signals.signum is not None)
     try:
@@ -651,8 +698,8 @@ def live(backend: Backend, robot: Robot, *, lookahead_s: float | None = None,
     planning_process  plan the changes in a planning process (None: on the realtime
                  clock; see :meth:`~trajgen.live.LiveTrajectory.start_planning_process`)
     options      for :class:`LiveStreamer` (path_tolerance, goal_tolerance, goal_time,
-                 max_gap_s, step_margin, flush_every) and :class:`~trajgen.live.LiveTrajectory`
-                 (follow_delay_s, follow_gap_s)
+                 max_gap_s, step_margin, flush_every, spin_s, realtime_priority) and
+                 :class:`~trajgen.live.LiveTrajectory` (follow_delay_s, follow_gap_s)
 
     An exception in the streaming thread is raised in the caller (at its next call, or
     on leaving the block); a fault is :class:`StreamFault`.

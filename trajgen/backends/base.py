@@ -250,6 +250,11 @@ class Backend(abc.ABC):
         """
         return None
 
+    #: whether a realtime stream may take realtime priority for its thread
+    #: (:mod:`trajgen.realtime`): only where :meth:`read` and :meth:`write` never wait
+    #: by spinning on another process or a driver (dynamixel-sdk busy-polls its port: at
+    #: realtime priority that poll would keep the CPU from the one that answers)
+    realtime_scheduling: ClassVar[bool] = False
     #: whether :meth:`release` can take the torque off joints (``trajgen teach``)
     can_release: ClassVar[bool] = False
     #: the read positions are whole steps of a turn / this from each joint's zero (a

@@ -712,7 +712,8 @@ def _session(args, signals, robot, backend, server, outputs, options) -> int:
             result.add_fault(f"the video {outputs['--video']} was not written")
     summary = {"event": "summary", **result.summary(), "ok": result.stopped == "done",
                "files": files, "events": events_summary(events),
-               "planning": streamer.trajectory.planning_summary()}
+               "planning": streamer.trajectory.planning_summary(),
+               "scheduling": streamer.scheduling.to_dict()}
     if backend.counters is not None:
         summary["bus"] = dict(backend.counters)
         summary["buses"] = {name: dict(c) for name, c in backend.bus_counters.items()}

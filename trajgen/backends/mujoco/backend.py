@@ -86,6 +86,8 @@ class MujocoBackend(Backend):
 
     name = "mujoco"
     clocks = ("lockstep", "realtime")
+    #: stepping the physics waits on nothing else: a realtime stream may take SCHED_FIFO
+    realtime_scheduling = True
     max_rate_hz = 5000.0
     options = {
         "mjcf": "MJCF path (default: the robot config's [model] mjcf)",

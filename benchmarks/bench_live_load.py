@@ -21,14 +21,41 @@ than without.  A session waits for its planning process before its first tick; w
 ``--wait-ready`` the stream starts only once it is ready even past that wait's limit
 (the other variants then stream alone 0.3 s first, so that all count alike).
 
-Measured here (issue 19), 5 rounds of 4 s, 1 busy process, the machine loaded 3-6 by other
-jobs throughout (no quiet hour came): late+skipped totals without / planning process /
-here 2972 / 3500 / 5255, 3613 / 4551 / 6355, 2892 / 4524 / 5963 (medians 2972 / 4524 /
-5963); the niced worker then answered 221-412 of the 600 targets in time to send the next
-(the stream comes first), planning here all of them.
+The streaming thread asks for SCHED_FIFO as a live session's does (``--no-realtime``:
+the normal policy, as before).  A *sentinel* on each CPU (a lone process sleeping to a
+2 ms deadline at the stream's policy, sharing no lock) notes its wake-ups more than 10 ms
+late: stalls of that CPU itself, which no priority inside the machine avoids (on this VM
+the host stops a vCPU for ~100 ms now and then: 50 ticks at once).  Each variant's
+late+skipped ticks are also given outside those stalls.
+
+Measured (issue 19, A4), 5 rounds of 4 s, 1 busy process, the 2-CPU machine loaded 11-14
+by other jobs (per-session late+skipped, without / planning process / here):
+
+* normal policy (``--no-realtime``, the state before): 465 1479 1759 868 1671 / 1629 317
+  1203 1805 2003 / 1948 435 1850 840 1862; totals 6242 / 6957 / 6935, medians 1479 /
+  1629 / 1850; 2 stall faults in every variant; the niced planner answered 65 plans (2
+  made here).  Profiled (perf sched, /proc/<tid>/schedstat): the streaming thread was
+  runnable but not running 50-80 % of the time, planning or not; the planner took ~2.5 %
+  of that waiting, the main thread's Python ~1 % of the ticks.
+* SCHED_FIFO: 51 4 108 2 4 / 16 58 61 6 67 / 115 241 127 71 100; totals 169 / 208 / 654,
+  medians 4 / 58 / 115; outside the CPUs' stalls 1 4 8 2 4 / 16 8 11 6 17 / 115 99 127 21
+  100, totals 19 / 58 / 462, medians 4 / 11 / 100; 533 plans in the planning process, 0
+  here.  Three more runs of without / process with this code: totals 274 / 175 (outside
+  the stalls 49 / 42), 162 / 148 and 42 / 428 (no sentinels yet, no split); with the
+  switch interval at 0.05 ms: 117 / 281 (15 / 55).
+
+So late+skipped with planning <= without holds in 2 of the 4 runs' totals and 1 of the
+2 outside the stalls: the figure is NOT robustly met.  What is left, with
+planning: 5-15 ticks a session sent late (lateness p99 300-400 us against 60-100 us
+without; skipped ones almost all in the CPUs' stalls): the interpreter lock, handed from a
+command's thread (which runs just below the stream, trajgen.realtime.ceiling) to the
+streaming thread at the switch interval (0.2 ms; 0.05 ms measured no better).  Only a
+stream that shares no interpreter with the commands (its own process) removes that.
+The CPUs' stalls (~100 ms, 0-3 a session, in every variant alike) decide the raw totals.
 
     python benchmarks/bench_live_load.py [--sessions 5] [--seconds 4] [--burners 1]
         [--spin 0.001] [--variants without,process,here] [--interval 0.0002] [--wait-ready]
+        [--no-realtime]
 """
 
 from __future__ import annotations
@@ -57,12 +84,52 @@ from trajgen.robot import load_robot  # noqa: E402
 RATE = 500.0
 FOLLOW_HZ = 30.0
 VARIANTS = ("without", "process", "here")
+#: a wake-up of the sentinel this late (s) is a stall of the machine
+STALL_S = 0.01
 
 
 def _burn(stop) -> None:
     x = 0
     while not stop.is_set():
         x = (x * 1103515245 + 12345) & 0xFFFFFFFF
+
+
+def _sentinel(conn, realtime: bool, cpu: int) -> None:
+    """The peer: a lone process on CPU ``cpu`` that only sleeps to a 2 ms deadline (under
+    SCHED_FIFO like the stream, where permitted), noting each wake-up more than STALL_S late as
+    (deadline, woken) on the monotonic clock, which every process shares: a stall of the
+    CPU (here: the host not running that vCPU, ~100 ms at a time) that no priority
+    inside the machine can avoid.  It
+    shares no lock with anyone (the burners' stop event has one: it ends when ``conn``
+    has a message)."""
+    os.sched_setaffinity(0, {cpu})
+    if realtime:
+        from trajgen.realtime import realtime_priority
+
+        realtime_priority()
+    gaps = []
+    t0 = time.perf_counter()
+    k = 0
+    while not conn.poll():
+        k += 1
+        deadline = t0 + k * 0.002
+        wait = deadline - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        now = time.perf_counter()
+        if now - deadline > STALL_S:
+            gaps.append((deadline, now))
+            k = int((now - t0) / 0.002)
+    conn.send(gaps)
+
+
+def in_stalls(times: np.ndarray, gaps) -> np.ndarray:
+    """(N,) bool: which of ``times`` (s, monotonic) fall inside one of the sentinel's
+    stalls (each widened by one period, the tick that was then due too)."""
+    out = np.zeros(len(times), dtype=bool)
+    for a, b in gaps:
+        out |= (times >= a - 1 / RATE) & (times <= b)
+    return out
 
 
 def session(robot, seconds: float, variant: str, spin: float, wait_ready: bool,
@@ -99,10 +166,13 @@ def session(robot, seconds: float, variant: str, spin: float, wait_ready: bool,
     log = arm.result.log
     status = log.status[:log.n]
     window = status[first:last]                # the followed stream's ticks only
+    t0 = arm._streamer._t0
+    bad = np.flatnonzero((window == LATE) | (window == SKIPPED)) + first
     before = status[:first]
     late = [(x == LATE).sum() for x in (window, before)]
     skipped = [(x == SKIPPED).sum() for x in (window, before)]
     return {"ticks": int(last - first), "late": int(late[0]), "skipped": int(skipped[0]),
+            "bad_deadlines": t0 + bad / RATE,
             "start": int(late[1] + skipped[1]), "start_ticks": int(first),
             "p99_us": arm.result.stats.lateness_us["p99"],
             "fault": fault, "refused": refused, "plans": arm.trajectory.planning_summary(),
@@ -144,6 +214,12 @@ def main() -> None:
                for _ in range(args.burners)]
     for p in burners:
         p.start()
+    pipes = [multiprocessing.Pipe() for _ in sorted(os.sched_getaffinity(0))]
+    sentinels = [multiprocessing.Process(target=_sentinel, args=(there, not args.no_realtime,
+                                                                 cpu), daemon=True)
+                 for cpu, (_, there) in zip(sorted(os.sched_getaffinity(0)), pipes)]
+    for p in sentinels:
+        p.start()
     print(f"{args.burners} busy processes on {os.cpu_count()} CPUs (load average "
           f"{os.getloadavg()[0]:.1f}); {args.sessions} rounds of {args.seconds:g} s sessions "
           f"at {RATE:g} Hz (follow at {FOLLOW_HZ:g} Hz), spin {args.spin * 1e3:g} ms, switch "
@@ -158,9 +234,18 @@ def main() -> None:
         stop.set()
         for p in burners:
             p.join(5)
+    gaps = []
+    for here, _ in pipes:
+        here.send("stop")
+        gaps += here.recv() if here.poll(5) else []
+    for p in sentinels:
+        p.join(5)
     notes = sorted({x["scheduling"] for r in rows.values() for x in r})
     print(f"streaming thread: {'; '.join(notes)}")
-    totals = {}
+    print(f"the sentinels (a lone sleeper on each CPU, the stream's policy) saw {len(gaps)} "
+          f"stalls of a CPU > {STALL_S * 1e3:g} ms, {sum(b - a for a, b in gaps) * 1e3:.0f} ms "
+          "in all")
+    totals, rests = {}, {}
     for v in variants:
         r = rows[v]
         each = [x["late"] + x["skipped"] for x in r]
@@ -173,6 +258,9 @@ def main() -> None:
             there = sum(x["plans"]["process"] for x in r)
             plans = f"; plans here {here}, in the planning process {there}"
         start = sum(x["start"] for x in r)
+        machine = [int(in_stalls(x["bad_deadlines"], gaps).sum()) for x in r]
+        rest = [e - m for e, m in zip(each, machine)]
+        rests[v] = sum(rest)
         print(f"{v:>8}: late {[x['late'] for x in r]} skipped {[x['skipped'] for x in r]} "
               f"of ~{r[0]['ticks']} ticks; late+skipped total {totals[v]}, median "
               f"{int(np.median(each))}; lateness p99 (median) "
@@ -180,12 +268,16 @@ def main() -> None:
               f"(~{int(np.median([x['start_ticks'] for x in r]))} ticks) {start}{plans}"
               + (f"; {refused} targets refused" if refused else "")
               + (f"; faults: {faults}" if faults else ""))
+        print(f"{'':>8}  of them in a CPU's stalls (the sentinels') {machine}; the rest "
+              f"{rest}, total {rests[v]}, median {int(np.median(rest))}")
     if "without" in totals:
         for v in variants:
             if v != "without":
                 print(f"  -> planned {'in the planning process' if v == 'process' else 'here'}"
                       f" / without planning: {totals[v]} vs {totals['without']} "
-                      f"({'no more' if totals[v] <= totals['without'] else 'MORE'})")
+                      f"({'no more' if totals[v] <= totals['without'] else 'MORE'}); outside "
+                      f"the CPUs' stalls {rests[v]} vs {rests['without']} "
+                      f"({'no more' if rests[v] <= rests['without'] else 'MORE'})")
 
 
 if __name__ == "__main__":

@@ -471,6 +471,10 @@ def test_the_planning_process_killed_or_stopped_mid_follow(live_process, tmp_pat
     assert summary["stopped"] == "done" and summary["ok"]
     planning = summary["planning"]
     assert planning["pid"] == worker and planning["here"] > 0, planning
+    # planned here, under the ceiling just below a realtime stream where there is one
+    from test_realtime import PERMITTED
+
+    assert summary["scheduling"]["policy"] == ("fifo" if PERMITTED else "normal")
     notes = [e["note"] for e in summary["events"]["list"] if e["kind"] == "planner"]
     if how == signal.SIGKILL:
         assert len(notes) == 1 and "SIGKILL" in notes[0], notes

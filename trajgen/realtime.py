@@ -6,7 +6,7 @@ with one busy process and the machine loaded 8-13, a 500 Hz live session's strea
 thread was runnable but not running 50-80 % of the time, and 60-75 % of its ticks were
 late or skipped, with or without planning beside it.  That is the cause of the late ticks
 and of the stall faults; the planning process (niced, :mod:`trajgen.planning_process`)
-took about 3 % of the thread's waiting.  Nothing at normal priority can fix it: a
+took about 2.5 % of the thread's waiting.  Nothing at normal priority can fix it: a
 thread under ``SCHED_FIFO`` runs as soon as it wakes, ahead of every normal one (the
 planning process, the caller's other threads, other programs), so its ticks come on time
 whatever else the CPUs do (ros2_control's controller manager does the same).
@@ -39,9 +39,9 @@ import threading
 from dataclasses import dataclass
 from typing import Iterator
 
-#: The SCHED_FIFO priority asked for (1..99; ros2_control's default for its controller
-#: manager is 50): above the kernel's threaded interrupt handlers' 50 would starve the
-#: very interrupts a bus needs, so no higher.
+#: The SCHED_FIFO priority asked for (1..99): one below the 50 at which a PREEMPT_RT
+#: kernel runs its threaded interrupt handlers, whose work (a serial port's) a stream
+#: may wait for.
 PRIORITY = 49
 
 

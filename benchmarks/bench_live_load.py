@@ -3,14 +3,16 @@ while other processes use the CPUs (issue 19, A4).
 
 The WidowX 250 (wx250s) with jerk limits (max_jerk = 8 x max_acceleration, as the jerk
 tests use), the MuJoCo arm on the realtime clock at 500 Hz.  Per session, 4 s of ticks,
-in one of three variants:
+in one of four variants:
 
 * ``without``: no command (the streaming thread alone);
 * ``process``: the main thread follows a 30 Hz target stream (a slow sine on every joint,
   each target a jerk-limited plan proven before it switches in), planned in the
   session's planning process (what a realtime session does);
 * ``here``: the same stream planned in the streaming process (``planning_process=False``:
-  the behaviour before, for comparison).
+  the behaviour before, for comparison);
+* ``moving``: no command in the window, the arm moving through it on one plan made
+  before (the stream's own cost of a motion, without planning).
 
 ``--burners`` busy-looping processes (default 1) load the machine for the whole run.  The
 variants take turns, session by session (``--sessions`` rounds, default 5), so a change of
@@ -37,25 +39,33 @@ by other jobs (per-session late+skipped, without / planning process / here):
   made here).  Profiled (perf sched, /proc/<tid>/schedstat): the streaming thread was
   runnable but not running 50-80 % of the time, planning or not; the planner took ~2.5 %
   of that waiting, the main thread's Python ~1 % of the ticks.
-* SCHED_FIFO: 51 4 108 2 4 / 16 58 61 6 67 / 115 241 127 71 100; totals 169 / 208 / 654,
-  medians 4 / 58 / 115; outside the CPUs' stalls 1 4 8 2 4 / 16 8 11 6 17 / 115 99 127 21
-  100, totals 19 / 58 / 462, medians 4 / 11 / 100; 533 plans in the planning process, 0
-  here.  Three more runs of without / process with this code: totals 274 / 175 (outside
-  the stalls 49 / 42), 162 / 148 and 42 / 428 (no sentinels yet, no split); with the
-  switch interval at 0.05 ms: 117 / 281 (15 / 55).
+* SCHED_FIFO (this code), 7 runs: totals without / process 42 / 428, 162 / 148 (no
+  sentinels yet), 274 / 175, 169 / 208, 67 / 295, 67 / 254, 154 / 251; outside the CPUs'
+  stalls (the last 5) 49 / 42, 19 / 58, 17 / 43, 16 / 53, 41 / 61 (per-session medians
+  2-4 without, 7-12 with planning).  One run in full,
+  without / process / here: 51 4 108 2 4 / 16 58 61 6 67 / 115 241 127 71 100 (medians 4
+  / 58 / 115), outside the stalls 1 4 8 2 4 / 16 8 11 6 17 / 115 99 127 21 100; 533
+  plans in the planning process, 0 here.  ``moving`` (the arm moving through the window
+  on one plan made before it): 23 outside the stalls (median 3), as without.  One run
+  each: without the commands' ceiling 134 outside the stalls (median 29) against 17
+  without; with the switch interval at 0.05 ms 55 against 15; following at 10 Hz 133
+  against 7.
 
-So late+skipped with planning <= without holds in 2 of the 4 runs' totals and 1 of the
-2 outside the stalls: the figure is NOT robustly met.  What is left, with
-planning: 5-15 ticks a session sent late (lateness p99 300-400 us against 60-100 us
-without; skipped ones almost all in the CPUs' stalls): the interpreter lock, handed from a
-command's thread (which runs just below the stream, trajgen.realtime.ceiling) to the
-streaming thread at the switch interval (0.2 ms; 0.05 ms measured no better).  Only a
-stream that shares no interpreter with the commands (its own process) removes that.
-The CPUs' stalls (~100 ms, 0-3 a session, in every variant alike) decide the raw totals.
+So the figure is NOT met.  The totals are decided by the CPUs' stalls (~100 ms, 0-3 a
+session, at random: 2 of the 7 runs pass); outside them planning still costs 5-10 ticks
+a session (0.3 %), mostly sent late rather than skipped (lateness p99 340-400 us against
+65-130 us), and no stall fault.  It is planning's, not the motion's (``moving`` is as
+without); the commands' ceiling (trajgen.realtime.ceiling) halves it, a shorter switch
+interval and fewer commands did not reduce it.  Most likely what is left is the
+interpreter lock, held by a command's thread at the normal policy in the instants
+around the ceiling (the caller's own code, the entry and the way back) while it is
+preempted, and handed over at the switch interval; not pinned down further (the
+planning process's own CPU, now at nice 0, is not ruled out).  A stream that shares no
+interpreter with the commands (its own process) would remove the first.
 
     python benchmarks/bench_live_load.py [--sessions 5] [--seconds 4] [--burners 1]
-        [--spin 0.001] [--variants without,process,here] [--interval 0.0002] [--wait-ready]
-        [--no-realtime]
+        [--spin 0.001] [--variants without,process,here,moving] [--interval 0.0002]
+        [--wait-ready] [--no-realtime]
 """
 
 from __future__ import annotations
@@ -83,7 +93,7 @@ from trajgen.robot import load_robot  # noqa: E402
 
 RATE = 500.0
 FOLLOW_HZ = 30.0
-VARIANTS = ("without", "process", "here")
+VARIANTS = ("without", "process", "here", "moving")
 #: a wake-up of the sentinel this late (s) is a stall of the machine
 STALL_S = 0.01
 
@@ -147,11 +157,14 @@ def session(robot, seconds: float, variant: str, spin: float, wait_ready: bool,
                 worker.wait_ready()
             elif wait_ready:
                 time.sleep(0.3)                # alike: the stream alone as long
+            if variant == "moving":
+                # the stream's motion, planned once before the window: moving, no planning
+                arm.move_to(mid - amp * np.sin(np.arange(6)), duration=seconds + 1.0)
             t0 = time.perf_counter()
             first = arm._streamer.now_tick()
             k = 0
             while time.perf_counter() - t0 < seconds:
-                if variant != "without":
+                if variant in ("process", "here"):
                     t = k / FOLLOW_HZ
                     try:
                         arm.follow(mid + amp * np.sin(2 * math.pi * 0.3 * t + np.arange(6)))
@@ -253,7 +266,7 @@ def main() -> None:
         faults = [x["fault"] for x in r if x["fault"]]
         refused = sum(x["refused"] for x in r)
         plans = ""
-        if v != "without":
+        if v in ("process", "here"):
             here = sum(x["plans"]["here"] for x in r)
             there = sum(x["plans"]["process"] for x in r)
             plans = f"; plans here {here}, in the planning process {there}"
@@ -273,8 +286,9 @@ def main() -> None:
     if "without" in totals:
         for v in variants:
             if v != "without":
-                print(f"  -> planned {'in the planning process' if v == 'process' else 'here'}"
-                      f" / without planning: {totals[v]} vs {totals['without']} "
+                what = {"process": "planned in the planning process", "here": "planned here",
+                        "moving": "moving, planned before"}[v]
+                print(f"  -> {what} / without planning: {totals[v]} vs {totals['without']} "
                       f"({'no more' if totals[v] <= totals['without'] else 'MORE'}); outside "
                       f"the CPUs' stalls {rests[v]} vs {rests['without']} "
                       f"({'no more' if rests[v] <= rests['without'] else 'MORE'})")

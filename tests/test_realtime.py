@@ -155,7 +155,7 @@ def jerk_robot(tmp_path):
     return load_robot(robot_with_jerk(tmp_path))
 
 
-def test_a_realtime_mujoco_session_streams_under_fifo_and_plans_at_normal_priority(
+def test_a_realtime_mujoco_session_streams_under_fifo_and_commands_run_between_ticks(
         monkeypatch, jerk_robot):
     robot = jerk_robot
     seen = spins(monkeypatch)
@@ -166,17 +166,32 @@ def test_a_realtime_mujoco_session_streams_under_fifo_and_plans_at_normal_priori
         streamer = arm._streamer
         real_follow = arm.trajectory.follow
 
+        def ahead():
+            """s until the tick the stream waits for is due (as a fraction of a period)"""
+            due = streamer._t0 + streamer.done * streamer.period
+            return (due - time.perf_counter()) / streamer.period
+
         def follow(*args):                     # the real one, noting how it runs
             commands.append(policy_of())
+            starts.append(ahead())
             return real_follow(*args)
 
+        worker_process = arm.trajectory.planning_process
+        real_reading = worker_process.before_reading
+
+        def before_reading():
+            real_reading()
+            readings.append(ahead())
+
+        starts, readings = [], []
         monkeypatch.setattr(arm.trajectory, "follow", follow)
+        monkeypatch.setattr(worker_process, "before_reading", before_reading)
         stream = policy_of(streamer._thread.native_id)
         worker = arm.trajectory.planning_process.pid
         worker_policy = os.sched_getscheduler(worker)
         worker_nice = os.getpriority(os.PRIO_PROCESS, worker)
         mine = os.getpriority(os.PRIO_PROCESS, 0)
-        for k in range(6):
+        for k in range(12):
             arm.follow(mid + 0.05 * np.sin(k / 3 + np.arange(6)))
             time.sleep(1 / 30)
         after = policy_of()
@@ -191,10 +206,14 @@ def test_a_realtime_mujoco_session_streams_under_fifo_and_plans_at_normal_priori
         assert stream == (FIFO, sched.priority)
         assert set(seen) == {0.0}              # its sleep ends on time: no spin
         # each command ran just below the stream, holding the lock it needs
-        assert commands == [(FIFO, sched.priority - 1)] * 6
+        assert commands == [(FIFO, sched.priority - 1)] * 12
+        # ... checked and its plan read right after a tick was sent, the stream asleep
+        # to its next deadline (at a random instant the median would be ~0.45 period)
+        assert len(readings) >= 12                # a plan made again reads one more
+        assert np.median(starts) > 0.65 and np.median(readings) > 0.65, (starts, readings)
     else:
         assert stream == (os.SCHED_OTHER, 0) and set(seen) == {0.001}
-        assert commands == [(os.SCHED_OTHER, 0)] * 6
+        assert commands == [(os.SCHED_OTHER, 0)] * 12
     assert arm.result.stopped == "done"
 
 

@@ -210,6 +210,20 @@ class LiveStreamer:
     def alive(self) -> bool:
         return not self.finished
 
+    def between_ticks(self) -> None:
+        """Under SCHED_FIFO on the realtime clock: block until the streaming thread has
+        just sent a tick (at most two periods), so that what the calling thread does next
+        with the interpreter's lock (a command's checks, reading its plan: a few 0.1 ms)
+        is done while the stream sleeps to its next deadline, not when that is due (the
+        stream would wait for the lock: late ticks).  Otherwise it returns at once."""
+        if self.lockstep or self.finished or not self.scheduling.realtime:
+            return
+        if threading.current_thread() is self._thread:
+            return
+        with self._cond:
+            k = self.done
+            self._cond.wait_for(lambda: self.done != k or self.finished, 2 * self.period)
+
     def command_priority(self):
         """A context for a command run by another thread of this process while the
         stream runs: under SCHED_FIFO just below the streaming thread's priority when
@@ -512,6 +526,7 @@ class Arm:
                 self.trajectory.record_refusal(kind, str(exc))
             raise
         with self._streamer.command_priority():
+            self._streamer.between_ticks()
             return getattr(self.trajectory, kind)(*args)
 
     def move_to(self, positions: npt.ArrayLike | dict, duration: float | None = None):
@@ -677,6 +692,9 @@ def start_session(backend: Backend, robot: Robot, *, lookahead_s: float | None =
     try:
         streamer = LiveStreamer(backend, robot, trajectory, log_path=log, **options)
         box.append(streamer)
+        if trajectory.planning_process is not None:
+            # the plan is read between two ticks, as the command is checked (Arm)
+            trajectory.planning_process.before_reading = streamer.between_ticks
         streamer.start()
     except BaseException:
         trajectory.close()

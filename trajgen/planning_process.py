@@ -186,6 +186,9 @@ class PlanningProcess:
             self._lost(f"the planning process could not start: {type(exc).__name__}: {exc}")
 
     pid: int | None = None
+    #: called (in the calling thread) once an answer has come, before it is read (built
+    #: from its pickle): a live session's stream lets its next tick be sent first
+    before_reading: Callable[[], None] | None = None
 
     # -- condition -------------------------------------------------------------------
     def _say(self, answering: bool, note: str) -> None:
@@ -304,6 +307,8 @@ class PlanningProcess:
                              f"{self.timeout_s:g} s: planning in this process until it does")
             raise Unavailable("the planning process did not answer in time")
         status, data = answer
+        if self.before_reading is not None:
+            self.before_reading()
         try:
             payload = pickle.loads(data)
         except Exception as exc:               # noqa: BLE001 - e.g. an exception's class

@@ -39,29 +39,24 @@ by other jobs (per-session late+skipped, without / planning process / here):
   made here).  Profiled (perf sched, /proc/<tid>/schedstat): the streaming thread was
   runnable but not running 50-80 % of the time, planning or not; the planner took ~2.5 %
   of that waiting, the main thread's Python ~1 % of the ticks.
-* SCHED_FIFO (this code), 7 runs: totals without / process 42 / 428, 162 / 148 (no
-  sentinels yet), 274 / 175, 169 / 208, 67 / 295, 67 / 254, 154 / 251; outside the CPUs'
-  stalls (the last 5) 49 / 42, 19 / 58, 17 / 43, 16 / 53, 41 / 61 (per-session medians
-  2-4 without, 7-12 with planning).  One run in full,
-  without / process / here: 51 4 108 2 4 / 16 58 61 6 67 / 115 241 127 71 100 (medians 4
-  / 58 / 115), outside the stalls 1 4 8 2 4 / 16 8 11 6 17 / 115 99 127 21 100; 533
-  plans in the planning process, 0 here.  ``moving`` (the arm moving through the window
-  on one plan made before it): 23 outside the stalls (median 3), as without.  One run
-  each: without the commands' ceiling 134 outside the stalls (median 29) against 17
-  without; with the switch interval at 0.05 ms 55 against 15; following at 10 Hz 133
-  against 7.
+* SCHED_FIFO, commands at the ceiling between two ticks (this code), 3 runs: totals
+  without / process 204 / 263, 42 / 140, 179 / 268; outside the CPUs' stalls 54 / 13,
+  42 / 26, 29 / 18 (per-session medians 0 / 3, 7 / 3, 5 / 5); lateness p99 (median of
+  the sessions) 63-102 us without, 164-179 us with planning.  The last run in full,
+  without / process / here / moving: 52 9 4 55 59 / 6 105 51 56 50 / 125 243 61 190 71 /
+  7 57 0 3 1 (medians 52 / 51 / 125 / 3), outside the stalls 2 9 4 5 9 / 6 5 1 6 0 / 125
+  143 10 90 71 / 7 6 0 3 1; 508 plans in the planning process, 0 here; every stall fault
+  (2 planned in the process, 1 planned here, 1 moving) in a CPU's stall.
+* on the way there (SCHED_FIFO, 5 runs each): commands at the ceiling at any instant:
+  outside the stalls 49 / 42, 19 / 58, 17 / 43, 16 / 53, 41 / 61, lateness p99 340-400
+  us (a command's 0.5 ms of Python met the stream's wake-up and the stream waited for the
+  interpreter lock); without the ceiling 17 / 134 (a command preempted holding the lock).
 
-So the figure is NOT met.  The totals are decided by the CPUs' stalls (~100 ms, 0-3 a
-session, at random: 2 of the 7 runs pass); outside them planning still costs 5-10 ticks
-a session (0.3 %), mostly sent late rather than skipped (lateness p99 340-400 us against
-65-130 us), and no stall fault.  It is planning's, not the motion's (``moving`` is as
-without); the commands' ceiling (trajgen.realtime.ceiling) halves it, a shorter switch
-interval and fewer commands did not reduce it.  Most likely what is left is the
-interpreter lock, held by a command's thread at the normal policy in the instants
-around the ceiling (the caller's own code, the entry and the way back) while it is
-preempted, and handed over at the switch interval; not pinned down further (the
-planning process's own CPU, now at nice 0, is not ruled out).  A stream that shares no
-interpreter with the commands (its own process) would remove the first.
+So, outside the CPUs' stalls, late+skipped with planning <= without: met in all 3 runs.
+The raw totals are not: the CPUs' stalls (~100 ms, 50 ticks each, 0-3 a session at
+random, planning or not) decide them, and no priority inside the machine avoids them
+(the sentinels see them too).  Planned in the streaming process (``here``), the
+12 ms plans still hold the interpreter lock from the stream (439 outside the stalls).
 
     python benchmarks/bench_live_load.py [--sessions 5] [--seconds 4] [--burners 1]
         [--spin 0.001] [--variants without,process,here,moving] [--interval 0.0002]

@@ -38,10 +38,14 @@ nav:
   - Motion files and curve kinds: motion-files.md
   - Robots and your own arm: robots.md
   - The emulator and a real Dynamixel bus: dynamixel.md
-  - Live motion and its protocol: live.md
+  - Live motion and its protocol:
+      - The protocol: live.md
+      - Realtime scheduling: live-realtime.md
   - Teaching: teach.md
   - Tool space: tool-space.md
-  - "Smoothness: C2 and jerk limits": smoothness.md
+  - "Smoothness: C2 and jerk limits":
+      - C2 and jerk limits: smoothness.md
+      - Jerk-limited timing through waypoints: jerk-timing.md
   - Checks, exit codes and tolerances: checks.md
   - Feed-forward: feedforward.md
   - Identifying an arm: identify.md

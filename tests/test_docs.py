@@ -53,7 +53,7 @@ PARSED = [pytest.param(b, id=b.id) for b in _all_blocks() if _kind(b) == "parse"
 
 def test_every_block_is_of_a_kind_the_tests_run():
     known = {"run", "parse", "figures", "bridges", "python", "toml", "xml", "c", "text",
-             "generated", "tour"}
+             "generated", "tour", "json"}
     for block in _all_blocks():
         assert _kind(block) in known, f"{block.id}: ```{block.lang} is run by no test"
         if _kind(block) == "text" and block.marker != "layout":
@@ -123,6 +123,19 @@ def test_each_toml_block_parses_and_each_motion_checks_clean(block, tmp_path):
     path.write_text(block.text.replace(f'"{data["robot"]}"', f'"{robot}"'))
     gated = pass_gate(load_motion(path))
     assert gated.refusal is None and gated.report.ok, (block.id, gated.report.table())
+
+
+@pytest.mark.parametrize("block", [pytest.param(b, id=b.id) for b in _all_blocks()
+                                   if b.lang == "json"])
+def test_each_json_block_parses(block):
+    """A JSON object, or (a summary's excerpt) entries "KEY": VALUE, each one parsing."""
+    try:
+        json.loads(block.text)
+        return
+    except json.JSONDecodeError:
+        pass
+    entries = re.split(r'\n(?=")', block.text.strip())
+    assert entries and all(json.loads("{" + e + "}") for e in entries), block.id
 
 
 @pytest.mark.parametrize("block", [pytest.param(b, id=b.id) for b in _all_blocks()

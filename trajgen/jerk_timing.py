@@ -1,0 +1,209 @@
+"""Jerk-limited timing through waypoints (``plan_times(..., max_jerk=...)``): the state
+each joint passes each waypoint in, and Ruckig's time-synchronised move per segment.
+
+A joint passes an inner waypoint in one of three states (signed, rad/s and rad/s^2):
+
+- at rest (v = 0, a = 0): at the ends, at a hold, and beside a segment where it keeps its
+  value;
+- turning (its steps on either side have opposite signs): v = 0 with an acceleration of
+  up to ``amax`` pointing back into both segments: it arrives braking and leaves speeding
+  up, the peak (or trough) of its path, so it never waits at zero acceleration;
+- passing (it keeps its direction): a speed along the motion, zero acceleration.
+
+Each segment is Ruckig's time-synchronised jerk-limited move from the states at its start
+to those at its end: every joint arrives together, as soon as the slowest can.  A joint
+whose move in a segment is not one way (its velocity changes sign, so it could leave the
+segment's bracket [min(p_k, p_k+1), max(p_k, p_k+1)]), whose phases do not reach its
+target to 1e-11 when integrated here, or that Ruckig cannot plan, has the states at both
+its knots scaled by :data:`BACKOFF` (below :data:`FLOOR` of the start: to rest) and the
+segments beside them are planned again.  Rest to rest is always one way, so this ends.
+
+Starting states: ``amax`` at a turn; at a passing knot min(vmax, 2 sqrt(u_k-1 u_k)), u
+the joint's mean speed over each neighbouring segment when that segment takes its
+rest-to-rest time (the slowest joint's); then, for a joint that will slow down in a
+segment (see :data:`NEAR_SLOWEST`), scaled so that it could stop from both ends' states
+within the segment's step (:func:`trajgen.scurve.stop_distance`), which spares most of
+the rounds of planning again.  Nothing here is proven: the caller proves the
+plan (limits, jerk, continuity, brackets) and falls back to the zero-acceleration planner
+of :mod:`trajgen.scurve` where this returns None.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
+
+import trajgen.scurve as scurve
+
+#: The factor a failing joint's knot states are scaled by, and the fraction of its
+#: starting state below which it goes to rest.
+BACKOFF = 0.7
+FLOOR = 0.03
+#: Rounds of planning again at most (each scales some state down; 0.7^10 < FLOOR).
+_ROUNDS = 200
+#: A joint whose rest-to-rest time in a segment is below this fraction of the slowest
+#: joint's starts with states it can stop from within the segment (scaled by
+#: sqrt(step / stopping distances), a few rounds).
+NEAR_SLOWEST = 0.8
+_PRESCALE_ROUNDS = 3
+#: Relative tolerances of the one-way check (velocity) and of the integrated end state.
+_V_TOL = 1e-12
+_END_TOL = 1e-11
+_PHASES = 7
+
+
+class _SegmentPlanner:
+    """One Ruckig instance for moves of J joints under fixed limits (J,); each call plans
+    one segment from (p0, v0, a0) to (p1, v1, a1) (lists of J floats), lasting at least
+    ``least`` s."""
+
+    def __init__(self, J, vmax, amax, jmax, least):
+        self.ruckig = Ruckig(J)
+        self.inp = InputParameter(J)
+        self.inp.max_velocity = vmax.tolist()
+        self.inp.max_acceleration = amax.tolist()
+        self.inp.max_jerk = jmax.tolist()
+        self.inp.minimum_duration = least
+        self.out = Trajectory(J)
+        self.refused = [([0.0] * _PHASES,) * 2] * J
+
+    def __call__(self, p0, v0, a0, p1, v1, a1):
+        """(T, phases, planned): the duration (s); per joint its seven phase durations
+        and jerks (J pairs of lists); and whether Ruckig planned every joint without a
+        brake pre-profile.  (0, zeros, False) where it refuses."""
+        inp = self.inp
+        inp.current_position, inp.current_velocity, inp.current_acceleration = p0, v0, a0
+        inp.target_position, inp.target_velocity, inp.target_acceleration = p1, v1, a1
+        try:
+            result = self.ruckig.calculate(inp, self.out)
+        except RuckigError:
+            result = None
+        if result not in (Result.Working, Result.Finished):
+            return 0.0, self.refused, False
+        profiles = self.out.profiles[0]
+        planned = not any(pr.brake.duration for pr in profiles)
+        return self.out.duration, [(pr.t, pr.j) for pr in profiles], planned
+
+
+def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
+    """(v, a, movable) (K, J): the states to try first, signed, and where they may be
+    scaled (turning and passing knots); each (S, J): the joints' rest-to-rest times
+    (computed here where not given)."""
+    K, J = p.shape
+    turn = np.zeros((K, J), dtype=bool)
+    turn[1:-1] = sgn[:-1] * sgn[1:] < 0
+    passing = np.zeros((K, J), dtype=bool)
+    passing[1:-1] = (sgn[:-1] == sgn[1:]) & (sgn[1:] != 0)
+    ad = np.abs(d)
+    with np.errstate(all="ignore"):
+        if each is None:
+            each = scurve.rest_to_rest_time(ad, vmax, amax, jmax)             # (S, J)
+        rest = each.max(axis=1, keepdims=True)                                # (S, 1)
+        u = np.where(rest > 0, ad / rest, 0.0)
+    v = np.zeros((K, J))
+    a = np.zeros((K, J))
+    w = np.minimum(vmax, 2.0 * np.sqrt(u[:-1] * u[1:]))
+    v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
+    a[1:-1] = np.where(turn[1:-1], -sgn[:-1] * amax, 0.0)
+    # A joint well below its segment's slowest will slow down there: it needs room to
+    # stop from the states at both ends (the slowest ones hardly slow down).
+    slow = each < NEAR_SLOWEST * rest
+    for _ in range(_PRESCALE_ROUNDS):
+        stop = scurve.stop_distance(v, a, amax, jmax)                        # (K, J)
+        need = stop[:-1] + stop[1:]
+        over = slow & (need > ad)
+        if not over.any():
+            break
+        f = np.ones_like(ad)
+        f[over] = np.sqrt(ad[over] / need[over])
+        g = np.ones((K, J))
+        g[:-1] = f
+        g[1:] = np.minimum(g[1:], f)
+        v *= g
+        a *= g
+    return v, a, turn | passing
+
+
+def _one_way_failures(d, sgn, v0, a0, v1, a1, t, j, vmax, amax):
+    """Phase states (x, v, a) (n, J, 8) of n segments' moves, phases t, j (n, J, 7) from
+    the states v0, a0 (n, J), x from the segment's start; and (n, J) True where a joint
+    moves against the segment's direction sgn (n, J) or misses the end state (d, v1, a1)
+    by more than rounding (Ruckig's own precision is 1e-8 in position)."""
+    states = x, v, a = scurve.phase_states(v0, a0, t, j)
+    s = sgn[..., None]
+    low = scurve.lowest_velocity(s * v, s * a, t, s * j)
+    miss = ((np.abs(x[..., -1] - d) > _END_TOL * (1.0 + np.abs(d)))
+            | (np.abs(v[..., -1] - v1) > _END_TOL * (1.0 + vmax))
+            | (np.abs(a[..., -1] - a1) > _END_TOL * (1.0 + amax)))
+    bad = (low < -_V_TOL * (1.0 + vmax)) | miss | ~np.isfinite(low)
+    return states, (sgn != 0) & bad
+
+
+def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
+    """Times (K,) s, waypoint velocities (K, J) rad/s and the PiecewiseCubic (kind
+    "jerk_limited") through waypoints p (K, J) under the limits (J,), holds (S,) lasting
+    ``hold`` s, moving segments at least ``least`` s; None where some joint cannot be
+    planned one way even from rest to rest (the caller falls back).  rest (S, J): the
+    joints' rest-to-rest times (:func:`trajgen.scurve.rest_to_rest_time`), if known."""
+    K, J = p.shape
+    S = K - 1
+    d = np.diff(p, axis=0)
+    sgn = np.sign(d)
+    v_start, a_start, movable = _starting_states(p, d, sgn, vmax, amax, jmax, rest)
+    scale = np.ones((K, J))
+    planner = _SegmentPlanner(J, vmax, amax, jmax, least)
+    p_rows = p.tolist()
+    T = np.where(holds, hold, 0.0)
+    t = np.zeros((S, J, _PHASES))
+    jk = np.zeros((S, J, _PHASES))
+    bounds = tuple(np.zeros((S, J, _PHASES + 1)) for _ in range(3))  # phase states
+    failed = np.zeros((S, J), dtype=bool)
+    todo = np.nonzero(~holds)[0]
+    for _ in range(_ROUNDS):
+        v, a = v_start * scale, a_start * scale
+        v_rows, a_rows = v.tolist(), a.tolist()
+        plans = [planner(p_rows[k], v_rows[k], a_rows[k], p_rows[k + 1], v_rows[k + 1],
+                         a_rows[k + 1]) for k in todo.tolist()]
+        if plans:
+            dur, phases, planned = zip(*plans)
+            T[todo] = dur
+            tt, jj = np.array(phases).transpose(2, 0, 1, 3)       # (n, J, 7) each
+            t[todo], jk[todo] = tt, jj
+            states, failed[todo] = _one_way_failures(d[todo], sgn[todo], v[todo], a[todo],
+                                                     v[todo + 1], a[todo + 1], tt, jj, vmax,
+                                                     amax)
+            for whole, part in zip(bounds, states):
+                whole[todo] = part
+            if not all(planned):
+                refused = todo[~np.array(planned)]
+                # Ruckig refused the segment (or braked first): the joints not at rest at
+                # its ends are to blame, every moving joint where none is
+                live = movable & (scale > 0)
+                blame = live[refused] | live[refused + 1]
+                blame |= ~blame.any(axis=1, keepdims=True)
+                failed[refused] = blame & (sgn[refused] != 0)
+        if not failed.any():
+            break
+        seg, joint = np.nonzero(failed)
+        knots = np.concatenate([seg, seg + 1])
+        joints = np.concatenate([joint, joint])
+        keep = movable[knots, joints] & (scale[knots, joints] > 0)
+        if not (keep[:seg.size] | keep[seg.size:]).all():
+            return None                    # at rest at both knots and still not one way
+        knots, joints = knots[keep], joints[keep]
+        scale[knots, joints] *= BACKOFF
+        scale[scale < FLOOR] = 0.0
+        dirty = np.zeros(S + 1, dtype=bool)
+        dirty[knots] = True
+        dirty[knots - 1] = True                  # knot 0 never moves: no wrap to -1
+        dirty = dirty[:S] & ~holds
+        todo = np.nonzero(dirty)[0]
+    else:
+        return None
+    # a joint that keeps its value in a segment (every joint, at a hold) stays put
+    still = sgn == 0
+    for arr in (t, jk) + bounds:
+        arr[still] = 0.0
+    starts = np.concatenate([[0.0], np.cumsum(T)])
+    traj = scurve.phases_to_cubic(p, bounds, t, jk, starts, names)
+    return starts, v_start * scale, traj

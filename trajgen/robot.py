@@ -26,6 +26,12 @@ A robot config lists the joints in order::
 
 and, at the top level, ``goal_time = 1.0`` (s to settle within goal_tolerance).
 
+Feed-forward (:mod:`trajgen.feedforward`): ``feedforward = true`` (the default) at the top
+level lets a backend offset its setpoints by the torque the planned motion needs, from
+the MJCF; a joint's ``stiffness`` (N m/rad, > 0: what ``trajgen identify`` measures) is
+what a servo chain needs for it (the Dynamixel backend feeds forward only when every
+joint has one).
+
 A user's own MJCF is used unchanged: ``[model]`` may give ``joint_prefix`` (the MJCF
 joint of robot joint ``j`` is ``joint_prefix + j``), ``keyframe`` (the initial state, a
 keyframe name or index; by default the one named "home", else the only one, else
@@ -147,6 +153,8 @@ class Joint:
     #: rad/s^2: the largest jump of acceleration allowed at a knot where the velocity is
     #: continuous (and at a start or stop from rest); None: not checked
     max_acceleration_jump: float | None = None
+    #: N m/rad: the servo's position-loop stiffness (None: not measured)
+    stiffness: float | None = None
 
 
 @dataclass(frozen=True)
@@ -181,6 +189,7 @@ class Robot:
     joint_prefix: str = ""                  # MJCF joint = joint_prefix + robot joint name
     keyframe: str | int | None = None       # MJCF keyframe of the initial state
     tool_site: str = DEFAULT_TOOL_SITE      # MJCF site of the tool
+    feedforward: bool = True                # backends feed forward the model's torque
 
     def __post_init__(self):
         # a single-bus robot's one bus is ``bus`` (also after dataclasses.replace(robot,
@@ -262,6 +271,11 @@ class Robot:
         return _optional_limits([j.max_acceleration_jump for j in self.joints])
 
     @property
+    def stiffness(self) -> np.ndarray:
+        """(J,) N m/rad: each joint's servo stiffness, NaN where the config gives none."""
+        return np.array([np.nan if j.stiffness is None else j.stiffness for j in self.joints])
+
+    @property
     def path_tolerance(self) -> np.ndarray:
         """(J,) rad: the most a joint may trail its setpoint during a motion."""
         return np.array([j.path_tolerance for j in self.joints])
@@ -321,12 +335,12 @@ def _optional_limits(values: list) -> np.ndarray | None:
 
 
 _ROBOT_KEYS = {"name", "description", "rate_hz", "bus", "buses", "model", "joints",
-               "goal_time"}
+               "goal_time", "feedforward"}
 _BUS_KEYS = {"port", "baud"}
 _MODEL_KEYS = {"mjcf", "joint_prefix", "keyframe", "tool_site"}
 _JOINT_KEYS = {"name", "lower", "upper", "max_velocity", "max_acceleration", "servo",
                "path_tolerance", "goal_tolerance", "mjcf_joint", "bus", "max_jerk",
-               "max_acceleration_jump"}
+               "max_acceleration_jump", "stiffness"}
 _SERVO_KEYS = {"id", "model", "offset", "direction", "mode", "goal_current"}
 
 
@@ -561,16 +575,21 @@ def load_robot(path: str | Path) -> Robot:
         jump = (check_limit(jt.number("max_acceleration_jump"), "max_acceleration_jump",
                             file=path, key=jt.key("max_acceleration_jump"))
                 if jt.has("max_acceleration_jump") else None)
+        stiffness = (jt.number("stiffness", positive=True) if jt.has("stiffness")
+                     else None)
         joints.append(Joint(jname, lower, upper, vmax, amax, servo, *tolerances,
                             mjcf_joint=mjcf_joint, bus=jbus, max_jerk=jerk,
-                            max_acceleration_jump=jump))
+                            max_acceleration_jump=jump, stiffness=stiffness))
     if not joints:
         raise top.error("joints", [], "no joints", "at least one [[joints]] entry")
     goal_time = (check_goal_time(top.data["goal_time"], file=path, key="goal_time")
                  if top.has("goal_time") else DEFAULT_GOAL_TIME)
+    feedforward = top.raw("feedforward", True)
+    if not isinstance(feedforward, bool):
+        raise top.error("feedforward", feedforward, "wrong type", "true or false")
     robot = Robot(name, tuple(joints), float(rate), bus, path=path,
                   description=top.string("description", default=""), goal_time=goal_time,
-                  buses=buses, **model)
+                  buses=buses, feedforward=feedforward, **model)
     if robot.mjcf is not None:
         check_model(robot)
     return robot

@@ -130,6 +130,8 @@ class StreamResult:
     #: what was sent (:func:`sent_jerk`); None where the streamer did not know the pieces
     jerk: dict | None = None
     acceleration_jump: dict | None = None
+    #: the feed-forward of the run (:func:`feedforward_summary`), None when it was off
+    feedforward: dict | None = None
 
     def add_fault(self, reason: str) -> None:
         """Make the run a fault with ``reason`` (after any fault already named); a signal
@@ -198,6 +200,7 @@ class StreamResult:
                 "jerk": None if self.jerk is None else dict(self.jerk),
                 "acceleration_jump": (None if self.acceleration_jump is None
                                       else dict(self.acceleration_jump)),
+                "feedforward": self.feedforward,
                 "tolerance": None if self.path_tolerance is None else {
                     "goal_time": self.goal_time,
                     "joints": {name: {"path": float(self.path_tolerance[j]),
@@ -206,6 +209,15 @@ class StreamResult:
                 "log": None if self.log_path is None else str(self.log_path),
                 "stopped": self.stopped, "fault": self.fault,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name}
+
+
+def feedforward_summary(joint_names, offset: np.ndarray, torque: np.ndarray) -> dict:
+    """The ``feedforward`` section of a run's summary: per joint the largest |offset|
+    (rad) sent on top of the plan and the largest |torque| (N m) the plan needed."""
+    worst_o = np.abs(offset).max(axis=0) if len(offset) else np.zeros(len(joint_names))
+    worst_t = np.abs(torque).max(axis=0) if len(torque) else np.zeros(len(joint_names))
+    return {"joints": {n: {"offset_max": float(o), "torque_max": float(t)}
+                       for n, o, t in zip(joint_names, worst_o, worst_t)}}
 
 
 def sent_jerk(spans, joint_names) -> tuple[dict[str, float], dict[str, float]]:
@@ -305,6 +317,13 @@ def _sample(traj: PiecewiseCubic, t: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return traj(t), traj(t, derivative=1)
 
 
+def _accelerate(traj: PiecewiseCubic, t: np.ndarray) -> np.ndarray:
+    """Accelerations (N, J) at times t (N,); 0 at and after the end (held at rest)."""
+    a = traj(t, derivative=2)
+    a[np.asarray(t) >= traj.t_end] = 0.0
+    return a
+
+
 class Streamer:
     """Streams trajectories to one open backend at the backend's rate and clock.
 
@@ -351,6 +370,8 @@ class Streamer:
         #: of the S-curve move-to-start where it has either (Robot.planning_jerk)
         self.max_jerk = getattr(robot, "max_jerk", None)
         self.max_acceleration_jump = getattr(robot, "max_acceleration_jump", None)
+        #: the backend's feed-forward (:mod:`trajgen.feedforward`), or None
+        self.feedforward = getattr(backend, "feedforward", None)
         self.planning_jerk = getattr(robot, "planning_jerk", None)
         if list(backend.joint_names) != self.joint_names:
             raise InputError(f"backend joints {list(backend.joint_names)} differ from the "
@@ -565,6 +586,8 @@ class Streamer:
         t_motion = traj.t0 + np.minimum(np.arange(n_motion) / rate,
                                                                 duration)
         q, v = _sample(traj, t_motion)
+        ff = self.feedforward
+        a = _accelerate(traj, t_motion) if ff is not None else None
 
         state = self.backend.read()
         measured = np.asarray(state.positions, dtype=float)
@@ -612,6 +635,8 @@ class Streamer:
                     self.announce(mts.describe(self.joint_names))
                 q = np.vstack([qm, q])
                 v = np.vstack([vm, v])
+                if a is not None:
+                    a = np.vstack([_accelerate(mts_traj, np.arange(n_mts) / rate), a])
                 phase_split = n_mts
         # Each goal (the first setpoint after a move-to-start, the last of the motion) is
         # held for up to goal_time, until the arm is within its goal tolerance: the rows
@@ -628,6 +653,16 @@ class Streamer:
         parts_v += [v[phase_split:], hold]
         q, v = np.vstack(parts_q), np.vstack(parts_v)
         n = len(q)
+        offset = None
+        if a is not None:
+            parts_a = [a[:phase_split]] + ([hold] if mts is not None else [])
+            a = np.vstack(parts_a + [a[phase_split:], hold])
+            # the rows' times from the motion's start (a move-to-start's are negative)
+            m0 = phase_split + (n_settle if mts is not None else 0)
+            planned = ff.plan(q, v, a, start=self.backend.held_offset(),
+                              times=(np.arange(n) - m0) / rate)   # refused: raises
+            offset = planned.offset
+            ff_summary = feedforward_summary(self.joint_names, offset, planned.torque)
         log = TickLog(n, self.joint_names, rate)
         log.scheduled[:] = np.arange(n) / rate
         log.phase[:phase_split] = MOVE_TO_START
@@ -647,7 +682,9 @@ class Streamer:
                 self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
                               f"ticks at {rate:g} Hz ({self.clock} clock), holding each "
                               f"goal up to {self.goal_time:g} s")
-            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle, offset)
+        if offset is not None:
+            result.feedforward = ff_summary
         result.jerk, result.acceleration_jump = sent_jerk(self._reached(log, *spans),
                                                           self.joint_names)
         return result
@@ -690,7 +727,8 @@ class Streamer:
         over = np.where(np.isfinite(err), err - self.goal_tolerance, np.inf)
         return int(np.argmax(over))
 
-    def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle) -> StreamResult:
+    def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle,
+                offset: np.ndarray | None = None) -> StreamResult:
         backend = self.backend
         read, write = backend.read, backend.write
         n = len(q)
@@ -763,7 +801,8 @@ class Streamer:
                         # first setpoint is sent now
                         a0, a1 = settle_a
                         drop = a1 - k
-                        for arr in (q, v, phase):
+                        for arr in (q, v, phase) if offset is None else (q, v, phase,
+                                                                          offset):
                             arr[k:n - drop] = arr[a1:n].copy()
                         n -= drop
                         m0 = k
@@ -835,7 +874,8 @@ class Streamer:
                              "once")
                     log.n = k + 1
                     break
-                result = write(q[k], v[k])
+                result = (write(q[k], v[k]) if offset is None else
+                          write(q[k], v[k], offset[k]))
                 actual[k] = perf() - t0
                 if realtime:
                     lateness[k] = behind

@@ -232,8 +232,20 @@ class Backend(abc.ABC):
         """Send one setpoint: positions (J,) rad, optional velocities (J,) rad/s.
 
         Lockstep: the robot then advances one control period.  Never raises for a robot
-        problem; returns a :class:`CycleResult`.
+        problem; returns a :class:`CycleResult`.  A backend with a :attr:`feedforward`
+        also takes ``offset=`` (J,) rad, added to the positions as sent (the plan stays
+        ``positions``: :meth:`held_setpoint` is in the plan's terms).
         """
+
+    #: the backend's :class:`~trajgen.feedforward.Feedforward` (the torque the plan needs
+    #: as a setpoint offset), or None: the streamers send the plan unchanged
+    feedforward = None
+    #: one line on why a backend that could feed forward does not ("" when it does)
+    feedforward_note: str = ""
+
+    def held_offset(self) -> np.ndarray | None:
+        """The feed-forward offset (J,) rad in the setpoint held now (None: none)."""
+        return None
 
     @abc.abstractmethod
     def stop(self, policy: str | None = None) -> CycleResult:

@@ -26,6 +26,10 @@ WidowX 250 6DOF) or any MJCF path, used unchanged:
   ``<custom><numeric name="trajgen_position_p_gain" data="800"/></custom>`` (our
   ``sim/models/wx250s.xml`` does); the option then scales every driven kp (and kv) by
   gain / declared.  On a model that does not declare it the option is refused.
+* Feed-forward (on unless the robot config says ``feedforward = false`` or the option
+  ``feedforward`` is off, ``--no-feedforward``): each setpoint is offset so the position
+  actuators give the torque the planned motion needs (:mod:`trajgen.feedforward`); the
+  start pose is held with the offset that holds it at rest (no sag).
 * Tool site: ``[model] tool_site`` (default "tool_tip"); a named site missing from the
   model is an error listing its sites; without the default one there is no tool path.
 
@@ -57,6 +61,7 @@ from trajgen.backends.mujoco.model import (has_display, import_mujoco, reset_to_
                                            robot_model, tool_path)
 from trajgen.backends.mujoco.video import VideoRecorder, check_video_path
 from trajgen.errors import BackendError
+from trajgen.feedforward import feedforward_option, mujoco_feedforward
 from trajgen.robot import Robot
 
 _QACC, _QVEL, _QPOS = ("mjWARN_BADQACC", "mjWARN_BADQVEL", "mjWARN_BADQPOS")
@@ -96,6 +101,9 @@ class MujocoBackend(Backend):
         "video_title": "name burnt into the top of every video frame, with the time "
                        "(default: the robot's name and the video file's)",
         "view": "open the interactive viewer (needs a display)",
+        "feedforward": "on (default, unless the robot config says feedforward = false) "
+                       "or off: offset each setpoint by the torque the plan needs from the "
+                       "model's inverse dynamics",
         "position_p_gain": "X-series Position P Gain register (factory "
                            f"{DEFAULT_P_GAIN}); kp scales with it from the gain the MJCF "
                            f"declares (<custom><numeric name=\"{P_GAIN_NUMERIC}\" "
@@ -108,7 +116,8 @@ class MujocoBackend(Backend):
                  video: str | os.PathLike | None = None,
                  view: bool = False, settle_s: float = 2.0,
                  video_title: str | None = None,
-                 position_p_gain: float | str | None = None):
+                 position_p_gain: float | str | None = None,
+                 feedforward: bool | str | None = None):
         super().__init__(robot, rate_hz=rate_hz, clock=clock, stop_policy=stop_policy)
         given = mjcf is not None
         mjcf = mjcf if given else robot.mjcf
@@ -156,6 +165,12 @@ class MujocoBackend(Backend):
         self.settle_s = float(settle_s)
         if position_p_gain is not None:
             self._scale_p_gain(position_p_gain)
+        if feedforward_option(feedforward, robot.feedforward):
+            # after the gains are settled: the law reads them
+            self.feedforward = mujoco_feedforward(self.model, self.map, robot, self.rate_hz)
+        else:
+            self.feedforward_note = "feed-forward off"
+        self._offset = np.zeros(self.n_joints)
         # Whole steps per control period: shorten the nominal timestep to divide it.
         nominal = float(self.model.opt.timestep)
         self.substeps = max(1, math.ceil(self.period / nominal - 1e-9))
@@ -194,7 +209,14 @@ class MujocoBackend(Backend):
         reset_to_keyframe(self.model, data, self.map.keyframe)
         if self.initial is not None:
             data.qpos[self.map.qpos] = self.initial
-        data.ctrl[self.map.actuators] = self.map.ctrl(data.qpos[self.map.qpos])
+        start = data.qpos[self.map.qpos].copy()
+        self._offset = np.zeros(self.n_joints)
+        if self.feedforward is not None:
+            # held at rest with the offset that holds it there (within the ctrlrange)
+            law = self.feedforward.law
+            self._offset = np.clip(start + self.feedforward.at_rest(start), law.lower,
+                                   law.upper) - start
+        data.ctrl[self.map.actuators] = self.map.ctrl(start + self._offset)
         # The arm has been holding its start pose: let it settle under gravity (the servo
         # loop's steady-state sag) before time 0, instead of dropping at the first tick.
         # MuJoCo's counters of the resets it makes when the state goes bad (a NaN, Inf or
@@ -294,8 +316,14 @@ class MujocoBackend(Backend):
         return JointState(d.qpos[self.map.qpos].copy(), d.qvel[self.map.dof].copy(), d.time,
                           problem)
 
-    def write(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> CycleResult:
+    def write(self, positions: np.ndarray, velocities: np.ndarray | None = None,
+              offset: np.ndarray | None = None) -> CycleResult:
         d = self.data
+        if offset is not None:
+            positions = positions + offset
+            self._offset = offset
+        elif self.feedforward is not None:
+            self._offset = self._offset * 0.0
         if self.clock == "realtime":
             problem = self._advance_to_wall_clock()
             if problem:
@@ -318,10 +346,15 @@ class MujocoBackend(Backend):
             self._viewer.sync()
         return OK
 
-    def _write_lockstep(self, positions: np.ndarray, velocities: np.ndarray | None = None
-                        ) -> CycleResult:
+    def _write_lockstep(self, positions: np.ndarray, velocities: np.ndarray | None = None,
+                        offset: np.ndarray | None = None) -> CycleResult:
         # write() for the lockstep clock without video or viewer: the hot path, kept short.
         d = self.data
+        if offset is not None:
+            positions = positions + offset
+            self._offset = offset
+        elif self.feedforward is not None:
+            self._offset = self._offset * 0.0
         d.ctrl[self._pos_act] = (positions if self.map.direct
                                  else self._gear * positions[self._rows])
         if velocities is not None and self._vel_act is not None:
@@ -354,7 +387,10 @@ class MujocoBackend(Backend):
     def held_setpoint(self) -> np.ndarray | None:
         if self.data is None:
             return None
-        return self.data.ctrl[self.map.position_act] / self.map.position_gear
+        return self.data.ctrl[self.map.position_act] / self.map.position_gear - self._offset
+
+    def held_offset(self) -> np.ndarray | None:
+        return None if self.data is None else self._offset.copy()
 
     def tool_position(self) -> np.ndarray | None:
         if self.map.tool_site < 0:

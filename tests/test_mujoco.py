@@ -141,8 +141,9 @@ def test_inertials_are_the_published_ones(model):
 
 def test_held_pose_sags_by_gravity_over_kp(robot):
     """The position loop is a spring of stiffness kp: it holds a pose against gravity with
-    an error of gravity torque / kp (the basis of the tracking bounds)."""
-    arm = MujocoBackend(robot, rate_hz=200, clock="lockstep")
+    an error of gravity torque / kp (the basis of the tracking bounds); without the
+    feed-forward, which holds it where it is."""
+    arm = MujocoBackend(robot, rate_hz=200, clock="lockstep", feedforward=False)
     with arm:
         sagged = arm.read().positions
         d = mujoco.MjData(arm.model)
@@ -154,9 +155,10 @@ def test_held_pose_sags_by_gravity_over_kp(robot):
 
 
 def test_a_stiffer_position_p_gain_scales_kp_and_cuts_the_sag(robot):
-    with MujocoBackend(robot, rate_hz=200, clock="lockstep") as soft:
+    with MujocoBackend(robot, rate_hz=200, clock="lockstep", feedforward=False) as soft:
         sag_800 = soft.read().positions
-    with MujocoBackend(robot, rate_hz=200, clock="lockstep", position_p_gain="3200") as stiff:
+    with MujocoBackend(robot, rate_hz=200, clock="lockstep", position_p_gain="3200",
+                       feedforward=False) as stiff:
         sag_3200 = stiff.read().positions
         kp = stiff.model.actuator_gainprm[:6, 0]
         assert np.allclose(stiff.model.actuator_biasprm[:6, 1], -kp)

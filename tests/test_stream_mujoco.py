@@ -117,7 +117,7 @@ def test_example_motion_tracks_within_the_servo_bound(path, gain):
     # at its first pose: the joint examples start at the initial keyframe, the tool-space
     # ones wherever their first tool pose puts the arm
     arm = MujocoBackend(robot, rate_hz=RATE, clock="lockstep", position_p_gain=gain,
-                        initial=traj(traj.t0))
+                        initial=traj(traj.t0), feedforward=False)   # the servo alone
     with arm:
         result = Streamer(arm, robot).run(traj, _report(motion))
     assert result.stopped == "done" and result.move_to_start is None
@@ -146,7 +146,8 @@ def test_a_stiffer_loop_tracks_proportionally_better():
     motion = load_motion(ROOT / "configs" / "motions" / "wave_hello.toml")
     errors = []
     for gain in (800, 3200):
-        arm = MujocoBackend(motion.robot, rate_hz=RATE, clock="lockstep", position_p_gain=gain)
+        arm = MujocoBackend(motion.robot, rate_hz=RATE, clock="lockstep", position_p_gain=gain,
+                            feedforward=False)
         with arm:
             rows = Streamer(arm, motion.robot).run(motion.trajectory, _report(motion)).log.rows()
         errors.append(np.abs(rows["measured"] - rows["commanded"]).max(axis=0))
@@ -204,7 +205,8 @@ def test_run_json_prints_exactly_the_summary(tmp_path, capsys):
     assert code == 0
     summary = json.loads(out)
     assert set(summary) == {"ok", "ticks", "late", "skipped", "lateness_us", "drift_ticks",
-                            "tracking", "margin", "jerk", "acceleration_jump", "tolerance",
+                            "tracking", "margin", "jerk", "acceleration_jump", "feedforward",
+                            "tolerance",
                             "log", "files", "violations", "stopped", "fault", "signal"}
     assert summary["ok"] is True and summary["violations"] == []
     assert summary["files"] == {"log": str(log), "plot": str(tmp_path / "run.png")}
@@ -451,7 +453,7 @@ def test_the_tracking_maximum_includes_the_tick_that_faulted(tmp_path, capsys):
     every joint's margin is its tolerance less that same maximum."""
     tol = 0.048      # above the shoulder's sag at rest, below its lag 0.2 s in
     code = main(["run", str(ROOT / "configs" / "motions" / "wave_hello.toml"), "--json",
-                 "--no-plot", "--path-tolerance", str(tol), "--log",
+                 "--no-plot", "--no-feedforward", "--path-tolerance", str(tol), "--log",
                  str(tmp_path / "f.csv")])
     summary = json.loads(capsys.readouterr().out)
     assert code == 1 and summary["stopped"] == "fault"

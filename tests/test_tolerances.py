@@ -31,10 +31,13 @@ ROBOT = ROOT / "configs" / "robots" / "wx250s.toml"
 
 
 def run(capsys, *extra):
-    """``trajgen run WAVE --json`` with ``extra``: (exit code, summary or None, stderr)."""
+    """``trajgen run WAVE --json`` with ``extra``: (exit code, summary or None, stderr).
+    Without the feed-forward: the tolerances are tested on the servo alone, which sags
+    and lags (trajgen.feedforward would hold it on the plan)."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        code = main(["run", str(WAVE), "--json", "--quiet", "--no-plot", *map(str, extra)])
+        code = main(["run", str(WAVE), "--json", "--quiet", "--no-plot", "--no-feedforward",
+                     *map(str, extra)])
     out, err = capsys.readouterr()
     return code, (json.loads(out) if out.strip() else None), err
 
@@ -56,7 +59,7 @@ def stream(**kwargs):
     (``position_p_gain``, ``stop_policy``) and the streamer."""
     motion = load_motion(WAVE)
     backend_keys = {"position_p_gain", "stop_policy"}
-    arm = Stops(motion.robot, rate_hz=200, clock="lockstep",
+    arm = Stops(motion.robot, rate_hz=200, clock="lockstep", feedforward=False,
                 **{k: v for k, v in kwargs.items() if k in backend_keys})
     traj = motion.trajectory
     r = motion.robot

@@ -46,7 +46,7 @@ from trajgen.errors import InputError
 #: limit is the MJCF's actuatorfrcrange / forcerange, a servo's stall torque there)
 TORQUE_FRACTION = 1.0
 #: the offset's slew bound: at most this fraction of the joint's max_velocity (rad/s)
-OFFSET_RATE = 0.5
+OFFSET_RATE = 2.0
 
 
 class FeedforwardRefused(InputError):
@@ -79,6 +79,7 @@ class InverseDynamics:
         self.data.qvel[:] = 0.0
         self.data.qacc[:] = 0.0
         self._inverse = mujoco.mj_inverse
+        self._no_contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         J = len(joint_map.names)
         self.ff_gear = np.zeros(J)
         self.ff_ctrlrange = np.tile([-np.inf, np.inf], (J, 1))
@@ -93,16 +94,24 @@ class InverseDynamics:
     def torque(self, q, v, a) -> np.ndarray:
         """The joint torque (N, J) N m (N for a slide) the motion needs at the rows of
         positions q, velocities v, accelerations a (N, J) rad, rad/s, rad/s^2: MuJoCo's
-        ``qfrc_inverse`` (inertia, gravity, Coriolis, damping, friction loss, contacts)."""
+        ``qfrc_inverse`` (inertia, gravity, Coriolis, damping, friction loss, the joint
+        limits), contacts off."""
         q, v, a = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, v, a))
         m, d, jm = self.model, self.data, self.map
         out = np.empty(q.shape)
-        for i in range(len(q)):
-            d.qpos[jm.qpos] = q[i]
-            d.qvel[jm.dof] = v[i]
-            d.qacc[jm.dof] = a[i]
-            self._inverse(m, d)
-            out[i] = d.qfrc_inverse[jm.dof]
+        # contacts off: the plan's torque is the arm's own, not a push into the table (a
+        # pose in contact gives contact forces of thousands of N m); restored after
+        flags = m.opt.disableflags
+        m.opt.disableflags = flags | self._no_contact
+        try:
+            for i in range(len(q)):
+                d.qpos[jm.qpos] = q[i]
+                d.qvel[jm.dof] = v[i]
+                d.qacc[jm.dof] = a[i]
+                self._inverse(m, d)
+                out[i] = d.qfrc_inverse[jm.dof]
+        finally:
+            m.opt.disableflags = flags
         return out
 
     def ff_share(self, v) -> np.ndarray:
@@ -357,3 +366,16 @@ def feedforward_option(value, default: bool) -> bool:
 
     raise BackendError("not on or off", key="feedforward", value=value,
                        expected="on or off (true / false)")
+
+
+def check_feedforward(ff: Feedforward, traj, rate_hz: float) -> Planned:
+    """The feed-forward of a trajectory streamed from rest at ``rate_hz`` (its ticks as
+    the streamer samples them, held at rest after the end), for a refusal before a backend
+    opens: raises :class:`FeedforwardRefused` at the first tick beyond the servo's."""
+    from trajgen.bounds import tick_count
+
+    duration = float(traj.duration)
+    t = np.minimum(np.arange(tick_count(duration, rate_hz)) / rate_hz, duration)
+    a = traj(traj.t0 + t, derivative=2)
+    a[t >= duration] = 0.0
+    return ff.plan(traj(traj.t0 + t), traj(traj.t0 + t, derivative=1), a, times=t)

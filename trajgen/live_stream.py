@@ -236,6 +236,13 @@ class LiveStreamer:
         rest_ticks = int(REST_TIMEOUT_S * self.rate_hz)
         held = backend.held_setpoint()
         last_q = None if held is None else np.asarray(held, dtype=float)
+        # the feed-forward (trajgen.feedforward): each tick's offset from its commanded
+        # state, within its slew bound of the last one sent (from what the backend holds)
+        ff = getattr(backend, "feedforward", None)
+        held_offset = backend.held_offset() if ff is not None else None
+        last_offset = (np.zeros(len(self.joint_names)) if held_offset is None
+                       else np.asarray(held_offset, dtype=float))
+        offset = None
         last = -1                           # the last tick sent (-1: none yet)
         # the last two (tick, setpoint) sent, for the acceleration guard: the session
         # starts at rest at the held setpoint (or at its first setpoint)
@@ -306,6 +313,10 @@ class LiveStreamer:
             if breach is None and recent:
                 breach = checks.acceleration_breach(
                     [recent[0][0], recent[1][0], k], np.array([recent[0][1], recent[1][1], q]))
+            if breach is None and ff is not None:
+                # a torque or a setpoint beyond the servo's: this tick is not sent
+                offset, breach = ff.step(q, v, np.asarray(st.acceleration, dtype=float),
+                                         last_offset, k)
             if breach is not None:
                 if braking or not breach.startswith("stall") or not self._brake_after_stall(
                         k, breach, sent_state):
@@ -350,8 +361,10 @@ class LiveStreamer:
                                 f"off at tick {k} (t={k * period:.2f} s, tolerance "
                                 f"{path_tol[j]:g} rad)", braking)
                     break
-            result = write(q, v)
+            result = write(q, v) if offset is None else write(q, v, offset)
             log.actual[k] = perf() - t0
+            if offset is not None:
+                last_offset = offset
             if not lockstep:
                 lateness.append(behind)
                 if behind > late_after:

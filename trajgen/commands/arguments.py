@@ -145,6 +145,15 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
                         help="backend option, repeatable (see the backend's documentation)")
 
 
+def add_feedforward_argument(parser: argparse.ArgumentParser) -> None:
+    """``--no-feedforward`` (run, live): send the plan itself, no model feed-forward."""
+    parser.add_argument("--no-feedforward", action="store_true",
+                        help="send the plan itself as the setpoint: no offset by the torque "
+                             "the motion needs from the model (default: the MuJoCo backend "
+                             "feeds forward; the dynamixel one where every joint has a "
+                             "stiffness; see docs/feedforward.md)")
+
+
 def check_backend_numbers(args: argparse.Namespace) -> None:
     """Bad input in --rate, --path-tolerance, --goal-tolerance, --goal-time, --max-gap."""
     if args.rate is not None:
@@ -191,6 +200,8 @@ def backend_options(args: argparse.Namespace, cls: type[Backend]) -> dict:
                             value]
         else:
             options[key] = value
+    if getattr(args, "no_feedforward", False) and "feedforward" in cls.options:
+        options["feedforward"] = False      # a backend without one has none to turn off
     unknown = [k for k in options if k not in cls.options]
     if unknown:
         raise BackendError(f"backend {cls.name!r} has no option {unknown[0]!r}",

@@ -42,7 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from trajgen.backends import get_backend
-from trajgen.commands.arguments import (add_backend_arguments, backend_options,
+from trajgen.commands.arguments import (add_backend_arguments, add_feedforward_argument,
+                                        backend_options,
                                         check_backend_numbers, named_by_flag)
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
@@ -84,6 +85,7 @@ POLL_S = 0.05
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", type=Path, help="robot config (TOML)")
     add_backend_arguments(parser)
+    add_feedforward_argument(parser)
     parser.add_argument("--lookahead", type=float, metavar="S",
                         help="s from a change's arrival to its switch tick, in [0, 10] "
                              "(default: trajgen.live.DEFAULT_LOOKAHEAD_S)")
@@ -634,6 +636,8 @@ def _live(args: argparse.Namespace, signals: StopSignals) -> int:
                       **options)
     except TrajgenError as exc:
         raise named_by_flag(exc, options) from None
+    if backend.feedforward is None and backend.feedforward_note and not args.no_feedforward:
+        print(f"trajgen: {backend.feedforward_note}", file=sys.stderr)
     server = _listener(args)
     bound = None if args.socket is None else os.stat(args.socket).st_ino
     try:

@@ -28,7 +28,8 @@ import numpy as np
 from trajgen.backends import Backend, get_backend
 from trajgen.bridges.rerun import check_rerun_output
 from trajgen.bridges.ros2 import bag_files, bag_inside, check_bag_folder
-from trajgen.commands.arguments import (add_backend_arguments, add_motion_arguments,
+from trajgen.commands.arguments import (add_backend_arguments, add_feedforward_argument,
+                                        add_motion_arguments,
                                         add_policy_arguments, backend_options,
                                         check_backend_numbers,
                                         motion_from_args, named_by_flag, policy_from_args)
@@ -36,6 +37,7 @@ from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
 from trajgen.commands.run_display import Progress, print_summary
 from trajgen.errors import BackendError, InputError, TrajgenError
+from trajgen.feedforward import check_feedforward
 from trajgen.gate import Gated, check_bounds, pass_gate
 from trajgen.log import TickLog
 from trajgen.robot import Robot
@@ -49,6 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_motion_arguments(parser)
     add_policy_arguments(parser, overshoot=True)
     add_backend_arguments(parser)
+    add_feedforward_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--log", type=Path, metavar="PATH",
                         help="tick log, .csv or .npz (default: out/<motion>-run.csv)")
@@ -335,6 +338,11 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
         print(f"trajgen: {args.motion}: refusing to run: {gated.refusal}", file=sys.stderr)
         return 1
     _report_changes(gated)
+    if backend.feedforward is not None:
+        # a torque or a setpoint beyond the servo's: refused before the backend opens
+        check_feedforward(backend.feedforward, gated.trajectory, rate)
+    elif backend.feedforward_note and not args.no_feedforward:
+        _announce(backend.feedforward_note)
     interactive = not args.quiet and sys.stderr.isatty()
     video_before = modification_time(outputs.get("video"))
     start_ns = time.time_ns()            # the run's clock, for the bag's stamps

@@ -115,6 +115,7 @@ from trajgen.backends.dynamixel.port import Port, check_baud, usable_bauds
 from trajgen.backends.dynamixel.retry import BusFault
 from trajgen.backends.dynamixel.ticks import TICKS_PER_REV, TickMap
 from trajgen.errors import BackendError
+from trajgen.feedforward import feedforward_option, stiffness_feedforward
 from trajgen.robot import BUS_NAME_PATTERN, Robot
 
 #: Most ticks between two reads (``read_every``, ``health_every``): a bound, not a limit
@@ -303,6 +304,9 @@ class DynamixelBackend(Backend):
         "watchdog_ms": "Bus Watchdog in ms (20 ms steps), 0 = off (default 100)",
         "stall_ms": "a read slower than this is a fault (default: see the backend's doc)",
         "poll": "select (sleep until bytes come; default) or spin (the SDK's busy poll)",
+        "feedforward": "on (default: when every joint has a stiffness and the robot "
+                       "config does not say feedforward = false) or off: offset each goal "
+                       "by the torque the plan needs / the joint's stiffness",
     }
 
     def __init__(self, robot: Robot, *, rate_hz: float, clock: str | None = None,
@@ -314,7 +318,8 @@ class DynamixelBackend(Backend):
                  retries: int | str = 3, latency_timer_ms: float | str = 16,
                  return_delay_us: float | str = 0, profile_velocity: int | str = 0,
                  profile_acceleration: int | str = 0, watchdog_ms: float | str = 100,
-                 stall_ms: float | str | None = None, poll: str = "select"):
+                 stall_ms: float | str | None = None, poll: str = "select",
+                 feedforward: bool | str | None = None):
         super().__init__(robot, rate_hz=rate_hz, clock=clock, stop_policy=stop_policy)
         source = robot.path
         joints = list(robot.joints)
@@ -371,6 +376,22 @@ class DynamixelBackend(Backend):
         self._workers: list[_Worker] = []
         self._pending = ""
         self._stop_after_open: CycleResult | None = None   # see open()
+        self._offset = np.zeros(self.n_joints)
+        if feedforward_option(feedforward, robot.feedforward):
+            self.feedforward, self.feedforward_note = stiffness_feedforward(
+                robot, *self.servo_range(), self.rate_hz)
+        else:
+            self.feedforward_note = "feed-forward off"
+
+    def servo_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) (J,) rad: the goals each servo takes (its Min/Max Position
+        Limit; the multi-turn range of an extended mode), from the ticks it is set to."""
+        lower, upper = np.zeros(self.n_joints), np.zeros(self.n_joints)
+        for link, at in self._parts:
+            ends = np.sort(np.stack([link.ticks.to_radians(link.tick_lo),
+                                     link.ticks.to_radians(link.tick_hi)]), axis=0)
+            lower[at], upper[at] = ends
+        return lower, upper
 
     def _links(self, robot: Robot, port, baud, settings: LinkSettings) -> list[BusLink]:
         """One link per bus that carries servos, with its port and baud settled (the
@@ -571,9 +592,13 @@ class DynamixelBackend(Backend):
             self._pending = reason
         return JointState(positions, None, t, reason or "")
 
-    def write(self, positions: np.ndarray, velocities: np.ndarray | None = None) -> CycleResult:
+    def write(self, positions: np.ndarray, velocities: np.ndarray | None = None,
+              offset: np.ndarray | None = None) -> CycleResult:
         if self._pending:
             return fault(self._pending)
+        if offset is not None:
+            positions = positions + offset
+        self._offset = self._offset * 0.0 if offset is None else offset
         goals = []
         for link, at in self._parts:
             ticks, bad = link.check_ticks(positions[at])
@@ -637,7 +662,10 @@ class DynamixelBackend(Backend):
         held = np.zeros(self.n_joints)
         for link, at in self._parts:
             held[at] = link.ticks.to_radians(link.held_ticks)
-        return held
+        return held - self._offset
+
+    def held_offset(self) -> np.ndarray | None:
+        return self._offset.copy()
 
     def stop(self, policy: str | None = None) -> CycleResult:
         """The stop policy at every servo of every bus (see the module docstring), each

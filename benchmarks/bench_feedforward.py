@@ -1,0 +1,148 @@
+"""Benchmark: feed-forward from the model (issue 20), with and without, in one run.
+
+Every shipped example motion (configs/motions/*.toml that the gate lets run as they are)
+is streamed on the MuJoCo backend (lockstep, the robot's rate) twice: with the
+feed-forward (the default) and with ``feedforward=off``.  Printed per motion: the largest
+joint tracking error |measured - commanded| over the motion's ticks (rad) each way and
+their ratio (target <= 0.2).  For the tool-space motions also the measured tool against
+the commanded tool on every tick: the tool pose by forward kinematics of the *logged
+measured joints*, computed here with mujoco itself (``mj_kinematics`` of the robot's MJCF,
+the tool site's position and frame), against the motion's tool path (position and
+orientation) at the tick's time (target <= 2 mm and <= 1 deg on every tick).
+
+    python benchmarks/bench_feedforward.py
+
+The machine's load does not matter here: lockstep runs are deterministic.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import mujoco  # noqa: E402
+
+from trajgen.backends.mujoco import MujocoBackend  # noqa: E402
+from trajgen.errors import TrajgenError  # noqa: E402
+from trajgen.gate import pass_gate  # noqa: E402
+from trajgen.log import MOTION  # noqa: E402
+from trajgen.motion import load_motion  # noqa: E402
+from trajgen.stream import Streamer  # noqa: E402
+
+MOTIONS = sorted((Path(__file__).resolve().parents[1] / "configs" / "motions").glob("*.toml"))
+JOINT_TARGET = 0.2          # with / without
+TOOL_TARGET = (2.0, 1.0)    # mm, deg on every tick
+
+
+def measured_tool(robot, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool site position (N, 3) m and orientation (N, 4) (w, x, y, z) by plain MuJoCo
+    forward kinematics of joint positions (N, J) rad (the other joints at qpos0 / the
+    model's keyframe "home" or only one, as the backend starts)."""
+    model = mujoco.MjModel.from_xml_path(str(robot.mjcf))
+    data = mujoco.MjData(model)
+    names = [model.key(k).name for k in range(model.nkey)]
+    key = names.index("home") if "home" in names else (0 if model.nkey == 1 else -1)
+    if key >= 0:
+        mujoco.mj_resetDataKeyframe(model, data, key)
+    adr = [model.jnt_qposadr[model.joint(n).id] for n in robot.mjcf_joint_names]
+    site = model.site(robot.tool_site).id
+    xyz, quat = np.empty((len(positions), 3)), np.empty((len(positions), 4))
+    for i, q in enumerate(positions):
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        xyz[i] = data.site_xpos[site]
+        mujoco.mju_mat2Quat(quat[i], data.site_xmat[site])
+    return xyz, quat
+
+
+def tool_error(motion, rows) -> tuple[float, float]:
+    """The largest distance (mm) and angle (deg) over the motion's ticks between the tool
+    where the measured joints put it and where the tool path commands it."""
+    use = rows["phase"] == MOTION
+    t = motion.tool.path.t0 + rows["scheduled"][use] - rows["scheduled"][use][0]
+    xyz, quat = measured_tool(motion.robot, rows["measured"][use])
+    want_xyz = motion.tool.path.position(t)
+    want_q = motion.tool.path.orientation(t)
+    mm = np.linalg.norm(xyz - want_xyz, axis=1) * 1e3
+    dot = np.clip(np.abs(np.sum(quat * want_q, axis=1)), 0.0, 1.0)
+    deg = np.degrees(2.0 * np.arccos(dot))
+    return float(mm.max()), float(deg.max())
+
+
+def run(motion, gated, feedforward: bool):
+    """(rows of the tick log, stopped, seconds) of one lockstep run."""
+    robot = motion.robot
+    backend = MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep",
+                            feedforward=feedforward)
+    t0 = time.perf_counter()
+    with backend:
+        result = Streamer(backend, robot).run(gated.trajectory, gated.report)
+    return result.log.rows(), result, time.perf_counter() - t0
+
+
+def joint_error(rows) -> float:
+    use = rows["phase"] == MOTION
+    return float(np.abs(rows["measured"][use] - rows["commanded"][use]).max())
+
+
+def main() -> int:
+    print(f"{'motion':<26}{'without rad':>12}{'with rad':>10}{'ratio':>8}"
+          f"{'tool without':>20}{'tool with':>18}  run s (with / without)")
+    ratios, tools, failed = [], [], []
+    for path in MOTIONS:
+        motion = load_motion(path)
+        gated = pass_gate(motion)
+        if gated.refusal is not None:
+            print(f"{path.stem:<26}  (the gate refuses it as it is: {gated.refusal})")
+            continue
+        cells = {}
+        for ff in (False, True):
+            try:
+                cells[ff] = run(motion, gated, ff)
+            except TrajgenError as exc:
+                cells[ff] = exc
+        if isinstance(cells[True], TrajgenError):
+            print(f"{path.stem:<26}{joint_error(cells[False][0]):>12.4f}  with: refused: "
+                  f"{cells[True]}")
+            failed.append(f"{path.stem}: refused with feed-forward")
+            continue
+        (off_rows, off_res, off_s), (on_rows, on_res, on_s) = cells[False], cells[True]
+        e_off, e_on = joint_error(off_rows), joint_error(on_rows)
+        ratio = e_on / e_off
+        ratios.append(ratio)
+        line = f"{path.stem:<26}{e_off:>12.4f}{e_on:>10.4f}{ratio:>8.3f}"
+        if motion.tool is not None:
+            mm0, deg0 = tool_error(motion, off_rows)
+            mm1, deg1 = tool_error(motion, on_rows)
+            tools.append((mm1, deg1))
+            line += f"{mm0:>9.2f} mm {deg0:>5.2f} deg{mm1:>7.2f} mm {deg1:>5.2f} deg"
+            if mm1 > TOOL_TARGET[0] or deg1 > TOOL_TARGET[1]:
+                failed.append(f"{path.stem}: tool {mm1:.2f} mm {deg1:.2f} deg")
+        else:
+            line += " " * 38
+        line += f"  {on_s:.2f} / {off_s:.2f}"
+        print(line + ("" if on_res.stopped == "done" else f"  ({on_res.stopped}: "
+                                                           f"{on_res.fault})"))
+        if ratio > JOINT_TARGET:
+            failed.append(f"{path.stem}: ratio {ratio:.3f}")
+        if on_res.stopped != "done":
+            failed.append(f"{path.stem}: {on_res.stopped} with feed-forward")
+    if ratios:
+        print(f"joint error with / without: median {np.median(ratios):.3f}, worst "
+              f"{max(ratios):.3f} (target <= {JOINT_TARGET:g}) over {len(ratios)} motions")
+    if tools:
+        print(f"tool with feed-forward: worst {max(t[0] for t in tools):.2f} mm, "
+              f"{max(t[1] for t in tools):.2f} deg (target <= {TOOL_TARGET[0]:g} mm, "
+              f"{TOOL_TARGET[1]:g} deg every tick)")
+    for f in failed:
+        print(f"MISSED: {f}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -309,6 +309,17 @@ class Feedforward:
             raise FeedforwardRefused(breach + "; nothing was sent")
         return Planned(offset, tau)
 
+    def piece_breach(self, traj) -> str | None:
+        """Live: a planned piece's first tick (at this rate, from its start) whose torque
+        or setpoint (plan + the unsmoothed offset) is beyond the servo's, as one line
+        naming the joint and the time after the switch; else None."""
+        t = _piece_ticks(traj, self.rate_hz)
+        q, v, a = _sampled(traj, t)
+        tau, raw = self.raw(q, v, a)
+        breach = self.torque_breach(tau, times=t) or self.range_breach(q + raw, times=t)
+        return None if breach is None else breach.replace(" s,", " s after the switch,", 1) \
+            .replace(" s is beyond", " s after the switch is beyond", 1)
+
     def step(self, q, v, a, previous: np.ndarray, tick: int) -> tuple[np.ndarray, str | None]:
         """Live: the offset (J,) of one tick's commanded state q, v, a (J,), within the
         slew bound of ``previous`` (J,), and the breach of that tick (or None)."""
@@ -318,6 +329,22 @@ class Feedforward:
         if breach is None:
             breach = self.range_breach((np.asarray(q, float) + offset)[None, :], first=tick)
         return offset, breach
+
+
+def _piece_ticks(traj, rate_hz: float) -> np.ndarray:
+    """Times (N,) s from a piece's start of its ticks at ``rate_hz``, its end included."""
+    from trajgen.bounds import tick_count
+
+    duration = float(traj.duration)
+    return np.minimum(np.arange(tick_count(duration, rate_hz)) / rate_hz, duration)
+
+
+def _sampled(traj, t: np.ndarray):
+    """q, v, a (N, J) of ``traj`` at times t (N,) from its start, at rest after its end."""
+    at = traj.t0 + t
+    a = traj(at, derivative=2)
+    a[t >= float(traj.duration)] = 0.0
+    return traj(at), traj(at, derivative=1), a
 
 
 def mujoco_feedforward(model, joint_map, robot, rate_hz: float) -> Feedforward:
@@ -372,10 +399,5 @@ def check_feedforward(ff: Feedforward, traj, rate_hz: float) -> Planned:
     """The feed-forward of a trajectory streamed from rest at ``rate_hz`` (its ticks as
     the streamer samples them, held at rest after the end), for a refusal before a backend
     opens: raises :class:`FeedforwardRefused` at the first tick beyond the servo's."""
-    from trajgen.bounds import tick_count
-
-    duration = float(traj.duration)
-    t = np.minimum(np.arange(tick_count(duration, rate_hz)) / rate_hz, duration)
-    a = traj(traj.t0 + t, derivative=2)
-    a[t >= duration] = 0.0
-    return ff.plan(traj(traj.t0 + t), traj(traj.t0 + t, derivative=1), a, times=t)
+    t = _piece_ticks(traj, rate_hz)
+    return ff.plan(*_sampled(traj, t), times=t)

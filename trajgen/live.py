@@ -685,6 +685,10 @@ class LiveTrajectory:
         #: always here ("brakes").
         self.plan_calls = {"process": 0, "here": 0, "brakes": 0}
         self._worker: PlanningProcess | None = None
+        #: ``check(traj) -> str | None``: a planned change's breach of the backend's
+        #: feed-forward bounds (:meth:`trajgen.feedforward.Feedforward.piece_breach`), a
+        #: refusal of the change; None: none checked
+        self.feedforward_check = None
 
     # ------------------------------------------------------------------ sampling
     @property
@@ -1075,6 +1079,10 @@ class LiveTrajectory:
                 raise self._refuse(kind, switch, e.reason) from None
             except InputError as e:
                 raise self._refuse(kind, switch, str(e)) from None
+            check = self.feedforward_check
+            breach = None if check is None or kind == "follow" else check(traj)
+            if breach is not None:
+                raise self._refuse(kind, switch, breach)
             elapsed = _time.perf_counter() - t0
             with self._lock:
                 closed = self._closed

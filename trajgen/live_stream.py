@@ -633,6 +633,10 @@ def start_session(backend: Backend, robot: Robot, *, lookahead_s: float | None =
     realtime = backend.clock != "lockstep"
     trajectory = LiveTrajectory(robot, backend.rate_hz, start_pose(backend),
                                 clock=clock if realtime else None, **traj_options)
+    ff = getattr(backend, "feedforward", None)
+    if ff is not None:
+        # a change whose torque or setpoints are beyond the servo's is refused as planned
+        trajectory.feedforward_check = ff.piece_breach
     if realtime if planning_process is None else planning_process:
         # planning in this process would hold the GIL from the stream: in another one
         # (lockstep sessions wait for their plans anyway, deterministic and fast here)

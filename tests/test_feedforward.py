@@ -343,3 +343,24 @@ def test_the_offset_rate_is_the_stated_fraction_of_the_velocity_limit():
     steps = np.abs(np.diff(np.vstack([np.zeros(motion.robot.n_joints), planned.offset]),
                            axis=0))
     assert (steps <= vx.feedforward.rate + 1e-12).all()
+
+
+def test_live_refuses_a_change_beyond_the_servos_torque_and_goes_on():
+    """A move_to whose waist would need more than its 4.1 N m (3.14 rad/s of damping is
+    3.4 N m before any inertia) is refused as it is planned, naming the joint, the time
+    after the switch and the torque; the session stays up and takes the next goal."""
+    from trajgen.live import Refused
+    from trajgen.live_stream import live
+
+    robot = load_robot(WX250S)
+    backend = MujocoBackend(robot, rate_hz=200, clock="lockstep")
+    with live(backend, robot) as arm:
+        with pytest.raises(Refused, match=r"feed-forward: waist needs 4\.1\d+ N m at "
+                           r"t=0\.\d+ s after the switch, beyond its actuator force range "
+                           r"4\.1 N m"):
+            arm.move_to([3.0, 0.9, 0.6, 0, 0, 0])
+        arm.move_to([0.5, 0.3, 0.2, 0, 0, 0])
+        state = arm.wait_until_rest()
+    np.testing.assert_allclose(state.commanded, [0.5, 0.3, 0.2, 0, 0, 0], atol=1e-9)
+    assert np.abs(state.measured - state.commanded).max() < 0.01      # held, no sag
+    assert arm.result.stopped == "done"

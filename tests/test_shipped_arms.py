@@ -69,11 +69,14 @@ def test_the_example_checks_clean(name, capsys):
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-def test_the_example_runs_on_mujoco_within_its_tolerances(name, capsys, tmp_path):
+@pytest.mark.parametrize("feedforward", [True, False], ids=["feedforward", "servo_alone"])
+def test_the_example_runs_on_mujoco_within_its_tolerances(name, capsys, tmp_path,
+                                                          feedforward):
     robot = _robot(name)
     code, summary, err = _cli(capsys, "run", MOTIONS / SHIPPED[name], "--backend", "mujoco",
                               "--clock", "lockstep", "--json", "--quiet", "--no-plot",
-                              "--log", tmp_path / "run.csv")
+                              "--log", tmp_path / "run.csv",
+                              *(() if feedforward else ("--no-feedforward",)))
     assert code == 0, err
     assert summary["stopped"] == "done" and summary["fault"] is None
     assert set(summary["margin"]) == set(robot.joint_names)
@@ -81,9 +84,11 @@ def test_the_example_runs_on_mujoco_within_its_tolerances(name, capsys, tmp_path
         margin = summary["margin"][joint.name]
         assert margin["path"] > 0 and margin["goal"] > 0, (joint.name, margin)
         # nor so loose that they would pass anything: within 10x of what the joint trails
-        # by (or of 0.03 rad, for a joint that hardly moves)
+        # by (or of 0.03 rad, for a joint that hardly moves) without the feed-forward, the
+        # arm the shipped tolerances were set for
         tracked = summary["tracking"][joint.name]["max"]
-        assert joint.path_tolerance <= 10 * max(tracked, 0.03), (joint.name, tracked)
+        if not feedforward:
+            assert joint.path_tolerance <= 10 * max(tracked, 0.03), (joint.name, tracked)
 
 
 def _model(name):

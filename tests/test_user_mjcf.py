@@ -103,8 +103,11 @@ def test_a_third_party_arm_runs_a_motion_within_tolerance(capsys, tmp_path, moti
     (SO100_REACH, HERE / "so100_jammed.xml", "elbow_flex"),   # the elbow cannot move
 ])
 def test_a_held_back_arm_faults_on_its_path_tolerance(capsys, tmp_path, motion, mjcf, joint):
+    # the servos alone (--no-feedforward): a jam the model knows of (so100_jammed.xml's
+    # elbow) is refused by the feed-forward before anything moves, see below
     log = tmp_path / "log.npz"
-    code, summary, err = run(capsys, motion, "--mjcf", mjcf, "--no-plot", "--log", log)
+    code, summary, err = run(capsys, motion, "--mjcf", mjcf, "--no-plot", "--log", log,
+                             "--no-feedforward")
     assert code == 1, err
     fault = summary["fault"]
     assert summary["stopped"] == "fault" and fault.startswith("path tolerance: ")
@@ -113,6 +116,16 @@ def test_a_held_back_arm_faults_on_its_path_tolerance(capsys, tmp_path, motion, 
     if joint is not None:
         assert named == joint
     assert "rad off at t=" in fault and "(tolerance " in fault
+
+
+def test_a_jam_in_the_model_is_refused_by_the_feed_forward(capsys, tmp_path):
+    """With the feed-forward (the default) the jammed elbow's torque is known before the
+    motion: beyond its servo's, refused with exit 2 naming the joint, nothing sent."""
+    log = tmp_path / "log.npz"
+    code, _, err = run(capsys, SO100_REACH, "--mjcf", HERE / "so100_jammed.xml",
+                       "--no-plot", "--log", log)
+    assert code == 2 and "feed-forward: elbow_flex needs " in err and "nothing was sent" in err
+    assert not log.exists()
 
 
 def test_the_path_tolerance_holds_during_the_move_to_start(capsys, tmp_path):

@@ -49,9 +49,18 @@ TORQUE_FRACTION = 1.0
 OFFSET_RATE = 2.0
 
 
+#: what a refused motion should have been
+REFUSED_EXPECTED = ("a motion the servos can follow (slower, or away from the limit), or "
+                    "--no-feedforward to send the plan itself")
+
+
 class FeedforwardRefused(InputError):
     """A motion the feed-forward cannot serve (a torque beyond the servo's, a setpoint
     beyond its range): refused before anything moves, exit 2."""
+
+    def located(self, file) -> "FeedforwardRefused":
+        """The same refusal naming ``file`` (the motion)."""
+        return FeedforwardRefused(self.problem, file=file, expected=self.expected)
 
 
 def _mujoco():
@@ -306,7 +315,7 @@ class Feedforward:
             offset = slew(centred, start, rate)
             breach = self.range_breach(q + offset, times=times)
         if breach is not None:
-            raise FeedforwardRefused(breach + "; nothing was sent")
+            raise FeedforwardRefused(breach + "; nothing was sent", expected=REFUSED_EXPECTED)
         return Planned(offset, tau)
 
     def piece_breach(self, traj) -> str | None:

@@ -37,7 +37,7 @@ from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
 from trajgen.commands.run_display import Progress, print_summary
 from trajgen.errors import BackendError, InputError, TrajgenError
-from trajgen.feedforward import check_feedforward
+from trajgen.feedforward import FeedforwardRefused, check_feedforward
 from trajgen.gate import Gated, check_bounds, pass_gate
 from trajgen.log import TickLog
 from trajgen.robot import Robot
@@ -340,7 +340,10 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     _report_changes(gated)
     if backend.feedforward is not None:
         # a torque or a setpoint beyond the servo's: refused before the backend opens
-        check_feedforward(backend.feedforward, gated.trajectory, rate)
+        try:
+            check_feedforward(backend.feedforward, gated.trajectory, rate)
+        except FeedforwardRefused as exc:
+            raise exc.located(args.motion) from None
     elif backend.feedforward_note and not args.no_feedforward:
         _announce(backend.feedforward_note)
     interactive = not args.quiet and sys.stderr.isatty()
@@ -361,7 +364,11 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                                 path_tolerance=args.path_tolerance,
                                 goal_tolerance=args.goal_tolerance, goal_time=args.goal_time,
                                 progress=progress if interactive else None)
-            result = streamer.run(gated.trajectory, gated.report, log_path=outputs["log"])
+            try:
+                result = streamer.run(gated.trajectory, gated.report,
+                                      log_path=outputs["log"])
+            except FeedforwardRefused as exc:      # a move-to-start the servo cannot serve
+                raise exc.located(args.motion) from None
             signals.abort = False        # from here a signal is noted, the stop not cut
             progress.finish(result.log.n)
             if "plot" in outputs and result.log.n:

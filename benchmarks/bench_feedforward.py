@@ -10,13 +10,22 @@ measured joints*, computed here with mujoco itself (``mj_kinematics`` of the rob
 the tool site's position and frame), against the motion's tool path (position and
 orientation) at the tick's time (target <= 2 mm and <= 1 deg on every tick).
 
-    python benchmarks/bench_feedforward.py
+Then the same through the Dynamixel backend, the real dynamixel-sdk on a pty, to the
+emulated chain with ``--physics mujoco`` (lockstep, one control period of physics per
+Sync Write), for every motion of a single-bus robot: without feed-forward (the config has
+no stiffness: off) against each joint's ``stiffness`` set to its MJCF's kp (gear^2 x kp
+summed over the joint's position actuators: the stiffness identify must find there; this
+benchmark does not run identify).
+
+    python benchmarks/bench_feedforward.py [--mujoco-only]
 
 The machine's load does not matter here: lockstep runs are deterministic.
 """
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -27,7 +36,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mujoco  # noqa: E402
 
+from trajgen.backends.dynamixel import DynamixelBackend  # noqa: E402
 from trajgen.backends.mujoco import MujocoBackend  # noqa: E402
+from trajgen.backends.mujoco.model import robot_model  # noqa: E402
+from trajgen.commands.emulate import chain_for_robot  # noqa: E402
 from trajgen.errors import TrajgenError  # noqa: E402
 from trajgen.gate import pass_gate  # noqa: E402
 from trajgen.log import MOTION  # noqa: E402
@@ -75,7 +87,7 @@ def tool_error(motion, rows) -> tuple[float, float]:
 
 
 def run(motion, gated, feedforward: bool):
-    """(rows of the tick log, stopped, seconds) of one lockstep run."""
+    """(rows of the tick log, result, seconds) of one lockstep run on MuJoCo."""
     robot = motion.robot
     backend = MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep",
                             feedforward=feedforward)
@@ -85,17 +97,66 @@ def run(motion, gated, feedforward: bool):
     return result.log.rows(), result, time.perf_counter() - t0
 
 
+def with_model_stiffness(robot):
+    """The robot with each joint's ``stiffness`` its MJCF position actuators' kp (N m/rad,
+    gear^2 kp summed over the joint's actuators)."""
+    model, joint_map = robot_model(robot)
+    kp = [sum(model.actuator_gainprm[a, 0] * g * g for a, g in zip(d.actuators, d.gears))
+          for d in joint_map.drives]
+    return dataclasses.replace(robot, joints=tuple(
+        dataclasses.replace(j, stiffness=float(k)) for j, k in zip(robot.joints, kp)))
+
+
+def run_emulated(motion, gated, robot):
+    """(rows, result, seconds) of one lockstep run through the bus to the emulated chain
+    on the MuJoCo arm; ``robot``: the config (its stiffness turns the feed-forward on)."""
+    rate = robot.rate_hz
+    chain = chain_for_robot(robot, physics="mujoco", clock="lockstep", lockstep_dt=1 / rate,
+                            return_delay=0)
+    chain.start()
+    t0 = time.perf_counter()
+    try:
+        arm = DynamixelBackend(robot, rate_hz=rate, clock="lockstep", port=chain.port_path,
+                               watchdog_ms=1000)
+        with arm:
+            result = Streamer(arm, robot).run(gated.trajectory, gated.report)
+    finally:
+        chain.stop()
+    return result.log.rows(), result, time.perf_counter() - t0
+
+
 def joint_error(rows) -> float:
     use = rows["phase"] == MOTION
     return float(np.abs(rows["measured"][use] - rows["commanded"][use]).max())
 
 
 def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--mujoco-only", action="store_true",
+                        help="skip the emulated chain (about a minute more)")
+    args = parser.parse_args()
+    failed = table("mujoco", lambda m, g, ff: run(m, g, ff))
+    if not args.mujoco_only:
+        failed += table("emulated chain, --physics mujoco",
+                        lambda m, g, ff: run_emulated(m, g, with_model_stiffness(m.robot)
+                                                      if ff else m.robot),
+                        single_bus=True)
+    for f in failed:
+        print(f"MISSED: {f}")
+    return 1 if failed else 0
+
+
+def table(title: str, runner, single_bus: bool = False) -> list[str]:
+    """Print one table of every shipped motion with and without; the targets missed."""
+    print(f"== {title}")
     print(f"{'motion':<26}{'without rad':>12}{'with rad':>10}{'ratio':>8}"
           f"{'tool without':>20}{'tool with':>18}  run s (with / without)")
     ratios, tools, failed = [], [], []
     for path in MOTIONS:
         motion = load_motion(path)
+        if single_bus and len(motion.robot.buses) > 1:
+            print(f"{path.stem:<26}  (a robot on several buses: not emulated here)")
+            continue
         gated = pass_gate(motion)
         if gated.refusal is not None:
             print(f"{path.stem:<26}  (the gate refuses it as it is: {gated.refusal})")
@@ -103,13 +164,13 @@ def main() -> int:
         cells = {}
         for ff in (False, True):
             try:
-                cells[ff] = run(motion, gated, ff)
+                cells[ff] = runner(motion, gated, ff)
             except TrajgenError as exc:
                 cells[ff] = exc
         if isinstance(cells[True], TrajgenError):
             print(f"{path.stem:<26}{joint_error(cells[False][0]):>12.4f}  with: refused: "
                   f"{cells[True]}")
-            failed.append(f"{path.stem}: refused with feed-forward")
+            failed.append(f"{title}: {path.stem}: refused with feed-forward")
             continue
         (off_rows, off_res, off_s), (on_rows, on_res, on_s) = cells[False], cells[True]
         e_off, e_on = joint_error(off_rows), joint_error(on_rows)
@@ -122,16 +183,16 @@ def main() -> int:
             tools.append((mm1, deg1))
             line += f"{mm0:>9.2f} mm {deg0:>5.2f} deg{mm1:>7.2f} mm {deg1:>5.2f} deg"
             if mm1 > TOOL_TARGET[0] or deg1 > TOOL_TARGET[1]:
-                failed.append(f"{path.stem}: tool {mm1:.2f} mm {deg1:.2f} deg")
+                failed.append(f"{title}: {path.stem}: tool {mm1:.2f} mm {deg1:.2f} deg")
         else:
             line += " " * 38
         line += f"  {on_s:.2f} / {off_s:.2f}"
         print(line + ("" if on_res.stopped == "done" else f"  ({on_res.stopped}: "
                                                            f"{on_res.fault})"))
         if ratio > JOINT_TARGET:
-            failed.append(f"{path.stem}: ratio {ratio:.3f}")
+            failed.append(f"{title}: {path.stem}: ratio {ratio:.3f}")
         if on_res.stopped != "done":
-            failed.append(f"{path.stem}: {on_res.stopped} with feed-forward")
+            failed.append(f"{title}: {path.stem}: {on_res.stopped} with feed-forward")
     if ratios:
         print(f"joint error with / without: median {np.median(ratios):.3f}, worst "
               f"{max(ratios):.3f} (target <= {JOINT_TARGET:g}) over {len(ratios)} motions")
@@ -139,9 +200,7 @@ def main() -> int:
         print(f"tool with feed-forward: worst {max(t[0] for t in tools):.2f} mm, "
               f"{max(t[1] for t in tools):.2f} deg (target <= {TOOL_TARGET[0]:g} mm, "
               f"{TOOL_TARGET[1]:g} deg every tick)")
-    for f in failed:
-        print(f"MISSED: {f}")
-    return 1 if failed else 0
+    return failed
 
 
 if __name__ == "__main__":

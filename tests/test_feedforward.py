@@ -195,17 +195,17 @@ def test_the_emulated_bus_with_the_mjcfs_stiffness_tracks_better():
         finally:
             chain.stop()
         assert result.stopped == "done", result.fault
+        mts = result.move_to_start
+        if config is stiff:
+            # the bus opened holding the sagged pose: lifted onto the plan first
+            assert mts is not None and mts.lift and mts.duration >= 0.3
         rows = result.log.rows()
         use = rows["phase"] == MOTION
-        # from 0.1 s in: the start's sag is lifted by the offset ramping in
-        late = use & (rows["scheduled"] >= rows["scheduled"][use][0] + 0.1)
-        errors[config is stiff] = np.abs(rows["measured"][late]
-                                         - rows["commanded"][late]).max(axis=0)
+        errors[config is stiff] = np.abs(rows["measured"][use]
+                                         - rows["commanded"][use]).max(axis=0)
     # the servo's own lag remains (read before the tick's write, the firmware's
-    # velocity feed-forward from finite differences): at least halved where gravity
-    # and inertia load the joint
-    assert errors[True][1] <= 0.5 * errors[False][1], errors
-    assert errors[True].max() <= 0.5 * errors[False].max(), errors
+    # velocity feed-forward from finite differences of the goals)
+    assert errors[True].max() <= 0.2 * errors[False].max(), errors
 
 
 def _wx250s_copy(tmp_path, mjcf_edit, robot_edit=lambda s: s):

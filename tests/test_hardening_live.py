@@ -358,7 +358,9 @@ def test_sigterm_while_a_socket_client_is_connected_and_not_reading(live_process
 
 
 def test_a_second_signal_during_the_brake_still_ends_at_rest(live_process, tmp_path):
-    p = live_process(tmp_path, "--clock", "realtime", "--max-gap", "0.5")
+    # (the servo alone: at the shipped limits this move needs more than the waist's
+    # 4.1 N m, which the feed-forward would refuse; issue 20 item 4 revisits the limits)
+    p = live_process(tmp_path, "--clock", "realtime", "--max-gap", "0.5", "--no-feedforward")
     p.started()
     far = [2.8, -0.3, 0.4, 2.5, 0.3, 2.8]                    # some 1.5 s away
     assert p.ask({"cmd": "move_to", "positions": far})["ok"]

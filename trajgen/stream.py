@@ -80,6 +80,10 @@ from trajgen.signals import Interrupted, note_signal
 from trajgen.splines import hermite
 from trajgen.timing import plan_times, rest_to_rest_duration, stretch
 
+#: s: the shortest move-to-start when the feed-forward's offset at the first setpoint is
+#: more than a step from the one the servo holds (a bus holding its sagged present pose):
+#: the time the arm has to rise onto the plan before the motion starts
+FEEDFORWARD_LIFT_S = 0.3
 #: the acceleration guard's margins: relative to max_acceleration / rate^2, and in rad
 ACCELERATION_MARGIN = 1e-9
 ACCELERATION_ROUNDING = 1e-12
@@ -94,12 +98,15 @@ class MoveToStart:
     duration: float            # s
     ticks: int
     settle_ticks: int = 0      # ticks held at the goal until the arm arrived (or gave up)
+    lift: bool = False         # at least FEEDFORWARD_LIFT_S: the feed-forward lifts the arm
 
     def describe(self, joint_names) -> str:
         d = np.abs(self.goal - self.start)
         j = int(np.argmax(d))
+        lift = (" (at least the feed-forward's lift from the servo's sag)" if self.lift
+                else "")
         return (f"move to start: {self.duration:.2f} s ({self.ticks} ticks), largest offset "
-                f"{d[j]:.3f} rad at {joint_names[j]}")
+                f"{d[j]:.3f} rad at {joint_names[j]}{lift}")
 
 
 @dataclass
@@ -607,13 +614,20 @@ class Streamer:
         budget = self.step_budget
         jump = held is not None and bool((np.abs(q[0] - held) > budget).any())
         start = measured if held is None else held
+        # the feed-forward's offset at the first setpoint, far from the one the servo
+        # holds (a bus opens holding its present pose, sagged): the arm is lifted onto the
+        # plan during a move-to-start of at least FEEDFORWARD_LIFT_S, not by the motion
+        held_offset = None if ff is None else self.backend.held_offset()
+        lift = (ff is not None and self.move_to_start and np.isfinite(start).all()
+                and bool((np.abs(ff.at_rest(q[0]) - (0.0 if held_offset is None
+                                                      else held_offset)) > budget).any()))
         if state.fault:
             fault = f"backend fault before the first tick: {state.fault}"
         elif not np.isfinite(measured).all():
             j = int(np.flatnonzero(~np.isfinite(measured))[0])
             fault = (f"the measured start pose is unknown: {self.joint_names[j]} read as "
                      f"{measured[j]}")
-        elif np.max(offset) > self.start_tolerance or jump:
+        elif np.max(offset) > self.start_tolerance or jump or lift:
             j = int(np.argmax(offset))
             if not self.move_to_start:
                 fault = (f"measured pose is {offset[j]:.3f} rad from the first setpoint at "
@@ -626,11 +640,14 @@ class Streamer:
                              "step) and move-to-start was refused")
             else:
                 mts_traj, duration = self.plan_move_to_start(start, q[0])
+                if lift and duration < FEEDFORWARD_LIFT_S:
+                    longer = math.ceil(FEEDFORWARD_LIFT_S * rate - 1e-9) / rate
+                    mts_traj, duration = stretch(mts_traj, longer / duration), longer
                 fault = self._move_to_start_breach(mts_traj)
                 spans[0] = mts_traj
                 n_mts = int(round(duration * rate))
                 qm, vm = _sample(mts_traj, np.arange(n_mts) / rate)
-                mts = MoveToStart(start.copy(), q[0].copy(), duration, n_mts)
+                mts = MoveToStart(start.copy(), q[0].copy(), duration, n_mts, lift=lift)
                 if self.announce:
                     self.announce(mts.describe(self.joint_names))
                 q = np.vstack([qm, q])

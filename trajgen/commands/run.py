@@ -344,8 +344,6 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
             check_feedforward(backend.feedforward, gated.trajectory, rate)
         except FeedforwardRefused as exc:
             raise exc.located(args.motion) from None
-    elif backend.feedforward_note and not args.no_feedforward:
-        _announce(backend.feedforward_note)
     interactive = not args.quiet and sys.stderr.isatty()
     video_before = modification_time(outputs.get("video"))
     start_ns = time.time_ns()            # the run's clock, for the bag's stamps
@@ -355,6 +353,9 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     paths = None
     try:
         with backend, Progress(rate, interactive) as progress:
+            if (backend.feedforward is None and backend.feedforward_note
+                    and not args.no_feedforward):
+                _announce(backend.feedforward_note)      # opened: the run goes ahead
             if backend.bus_limit_hz != budget:
                 # open() settled the read (Fast Sync Read needs every servo's firmware)
                 _warn_above_bus_budget(backend, rate)

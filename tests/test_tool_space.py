@@ -443,8 +443,9 @@ def test_the_run_on_mujoco_keeps_the_tool_within_deviation_plus_tracking(name):
     arm = MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep")
     ticks = []
 
-    def recording_write(positions, velocities=None):
-        result = write(positions, velocities)
+    def recording_write(positions, velocities=None, offset=None):
+        # positions: the plan (commanded); the feed-forward's offset goes on top of it
+        result = write(positions, velocities, offset)
         jids = [arm.model.joint(n).id for n in robot.mjcf_joint_names]
         tip = arm.tool_position()
         lever = np.linalg.norm(tip - arm.data.xanchor[jids], axis=1)   # (J,) m

@@ -45,7 +45,8 @@ from trajgen.errors import InputError
 #: the largest share of a joint's torque limit a motion may need (1.0: all of it; the
 #: limit is the MJCF's actuatorfrcrange / forcerange, a servo's stall torque there)
 TORQUE_FRACTION = 1.0
-#: the offset's slew bound: at most this fraction of the joint's max_velocity (rad/s)
+#: the offset's slew bound: it moves at most this multiple of the joint's max_velocity
+#: (rad/s; 0.5 left a live move_to 0.022 rad behind after each acceleration jump)
 OFFSET_RATE = 2.0
 
 
@@ -99,6 +100,7 @@ class InverseDynamics:
             self.ff_gear[j] = float(model.actuator_gear[a, 0])
             if model.actuator_ctrllimited[a]:
                 self.ff_ctrlrange[j] = model.actuator_ctrlrange[a]
+        self.ff_lo, self.ff_hi = self.ff_ctrlrange[:, 0].copy(), self.ff_ctrlrange[:, 1].copy()
 
     def torque(self, q, v, a) -> np.ndarray:
         """The joint torque (N, J) N m (N for a slide) the motion needs at the rows of
@@ -122,6 +124,20 @@ class InverseDynamics:
         finally:
             m.opt.disableflags = flags
         return out
+
+    def torque_one(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """:meth:`torque` of one state q, v, a (J,): (J,) N m."""
+        m, d, jm = self.model, self.data, self.map
+        d.qpos[jm.qpos] = q
+        d.qvel[jm.dof] = v
+        d.qacc[jm.dof] = a
+        flags = m.opt.disableflags
+        m.opt.disableflags = flags | self._no_contact
+        try:
+            self._inverse(m, d)
+        finally:
+            m.opt.disableflags = flags
+        return d.qfrc_inverse[jm.dof].copy()
 
     def ff_share(self, v) -> np.ndarray:
         """What the ``<joint>_ff`` actuators give (N, J) N m for commanded velocities v
@@ -232,13 +248,23 @@ def slew(x: np.ndarray, start: np.ndarray | None, rate: np.ndarray, *,
     """x (N, J) slew limited: each row within ``rate`` (J,) of the one before (of
     ``start`` (J,) for the first, when given); ``backward``: of the one after."""
     y = np.array(x, dtype=float)
-    order = range(len(y) - 2, -1, -1) if backward else range(1, len(y))
-    if not backward and start is not None and len(y):
-        np.clip(y[0], start - rate, start + rate, out=y[0])
-    for i in order:
-        prev = y[i + 1] if backward else y[i - 1]
-        np.clip(y[i], prev - rate, prev + rate, out=y[i])
-    return y
+    if not len(y):
+        return y
+    cols = y.T.tolist()                 # plain floats: a loop over rows of numpy calls
+    for j, col in enumerate(cols):      # costs several times more
+        r = float(rate[j])
+        if backward:
+            col.reverse()
+        prev = col[0] if backward or start is None else float(start[j])
+        for i, value in enumerate(col):
+            if value > prev + r:
+                value = prev + r
+            elif value < prev - r:
+                value = prev - r
+            col[i] = prev = value
+        if backward:
+            col.reverse()
+    return np.array(cols, dtype=float).T.reshape(y.shape)
 
 
 class Feedforward:
@@ -258,6 +284,7 @@ class Feedforward:
         self.rate = OFFSET_RATE * np.asarray(max_velocity, dtype=float) / self.rate_hz
         self.torque_lo = TORQUE_FRACTION * law.torque_lo
         self.torque_hi = TORQUE_FRACTION * law.torque_hi
+        self._lo, self._hi = law.lower - 1e-9, law.upper + 1e-9
 
     def raw(self, q, v, a) -> tuple[np.ndarray, np.ndarray]:
         """(torque, offset) (N, J): the torque the rows need and the offset that gives it
@@ -289,7 +316,7 @@ class Feedforward:
 
     def range_breach(self, sent: np.ndarray, first: int = 0, times=None) -> str | None:
         """The first row of sent (N, J) rad (plan + offset) outside the servo range."""
-        lo, hi = self.law.lower - 1e-9, self.law.upper + 1e-9
+        lo, hi = self._lo, self._hi
         over = (sent < lo) | (sent > hi)
         if not over.any():
             return None
@@ -330,14 +357,21 @@ class Feedforward:
             .replace(" s is beyond", " s after the switch is beyond", 1)
 
     def step(self, q, v, a, previous: np.ndarray, tick: int) -> tuple[np.ndarray, str | None]:
-        """Live: the offset (J,) of one tick's commanded state q, v, a (J,), within the
-        slew bound of ``previous`` (J,), and the breach of that tick (or None)."""
-        tau, raw = self.raw(q, v, a)
-        offset = np.clip(raw[0], previous - self.rate, previous + self.rate)
-        breach = self.torque_breach(tau, first=tick)
-        if breach is None:
-            breach = self.range_breach((np.asarray(q, float) + offset)[None, :], first=tick)
-        return offset, breach
+        """Live: the offset (J,) of one tick's commanded state q, v, a (J,) (float
+        arrays), within the slew bound of ``previous`` (J,), and the breach of that tick
+        (or None).  The streaming thread's hot path: one inverse dynamics, few arrays."""
+        dyn, law = self.dynamics, self.law
+        tau = dyn.torque_one(q, v, a)
+        share = tau - dyn.ff_gear * np.minimum(np.maximum(v, dyn.ff_lo), dyn.ff_hi)
+        offset = np.minimum(np.maximum(law.offset(share, q, v), previous - self.rate),
+                            previous + self.rate)
+        sent = q + offset
+        if ((tau < self.torque_lo) | (tau > self.torque_hi) | (sent < self._lo)
+                | (sent > self._hi)).any():
+            breach = (self.torque_breach(tau[None, :], first=tick)
+                      or self.range_breach(sent[None, :], first=tick))
+            return offset, breach
+        return offset, None
 
 
 def _piece_ticks(traj, rate_hz: float) -> np.ndarray:

@@ -290,6 +290,13 @@ class LiveStreamer:
         rest_ticks = int(REST_TIMEOUT_S * self.rate_hz)
         held = backend.held_setpoint()
         last_q = None if held is None else np.asarray(held, dtype=float)
+        # the feed-forward (trajgen.feedforward): each tick's offset from its commanded
+        # state, within its slew bound of the last one sent (from what the backend holds)
+        ff = getattr(backend, "feedforward", None)
+        held_offset = backend.held_offset() if ff is not None else None
+        last_offset = (np.zeros(len(self.joint_names)) if held_offset is None
+                       else np.asarray(held_offset, dtype=float))
+        offset = None
         last = -1                           # the last tick sent (-1: none yet)
         # the last two (tick, setpoint) sent, for the acceleration guard: the session
         # starts at rest at the held setpoint (or at its first setpoint)
@@ -360,6 +367,10 @@ class LiveStreamer:
             if breach is None and recent:
                 breach = checks.acceleration_breach(
                     [recent[0][0], recent[1][0], k], np.array([recent[0][1], recent[1][1], q]))
+            if breach is None and ff is not None:
+                # a torque or a setpoint beyond the servo's: this tick is not sent
+                offset, breach = ff.step(q, v, np.asarray(st.acceleration, dtype=float),
+                                         last_offset, k)
             if breach is not None:
                 if braking or not breach.startswith("stall") or not self._brake_after_stall(
                         k, breach, sent_state):
@@ -404,8 +415,10 @@ class LiveStreamer:
                                 f"off at tick {k} (t={k * period:.2f} s, tolerance "
                                 f"{path_tol[j]:g} rad)", braking)
                     break
-            result = write(q, v)
+            result = write(q, v) if offset is None else write(q, v, offset)
             log.actual[k] = perf() - t0
+            if offset is not None:
+                last_offset = offset
             if not lockstep:
                 lateness.append(behind)
                 if behind > late_after:
@@ -676,6 +689,10 @@ def start_session(backend: Backend, robot: Robot, *, lookahead_s: float | None =
     realtime = backend.clock != "lockstep"
     trajectory = LiveTrajectory(robot, backend.rate_hz, start_pose(backend),
                                 clock=clock if realtime else None, **traj_options)
+    ff = getattr(backend, "feedforward", None)
+    if ff is not None:
+        # a change whose torque or setpoints are beyond the servo's is refused as planned
+        trajectory.feedforward_check = ff.piece_breach
     if realtime if planning_process is None else planning_process:
         # planning in this process would hold the GIL from the stream: in another one
         # (lockstep sessions wait for their plans anyway, deterministic and fast here).

@@ -80,6 +80,10 @@ from trajgen.signals import Interrupted, note_signal
 from trajgen.splines import hermite
 from trajgen.timing import plan_times, rest_to_rest_duration, stretch
 
+#: s: the shortest move-to-start when the feed-forward's offset at the first setpoint is
+#: more than a step from the one the servo holds (a bus holding its sagged present pose):
+#: the time the arm has to rise onto the plan before the motion starts
+FEEDFORWARD_LIFT_S = 0.3
 #: the acceleration guard's margins: relative to max_acceleration / rate^2, and in rad
 ACCELERATION_MARGIN = 1e-9
 ACCELERATION_ROUNDING = 1e-12
@@ -94,12 +98,15 @@ class MoveToStart:
     duration: float            # s
     ticks: int
     settle_ticks: int = 0      # ticks held at the goal until the arm arrived (or gave up)
+    lift: bool = False         # at least FEEDFORWARD_LIFT_S: the feed-forward lifts the arm
 
     def describe(self, joint_names) -> str:
         d = np.abs(self.goal - self.start)
         j = int(np.argmax(d))
+        lift = (" (at least the feed-forward's lift from the servo's sag)" if self.lift
+                else "")
         return (f"move to start: {self.duration:.2f} s ({self.ticks} ticks), largest offset "
-                f"{d[j]:.3f} rad at {joint_names[j]}")
+                f"{d[j]:.3f} rad at {joint_names[j]}{lift}")
 
 
 @dataclass
@@ -130,6 +137,8 @@ class StreamResult:
     #: what was sent (:func:`sent_jerk`); None where the streamer did not know the pieces
     jerk: dict | None = None
     acceleration_jump: dict | None = None
+    #: the feed-forward of the run (:func:`feedforward_summary`), None when it was off
+    feedforward: dict | None = None
 
     def add_fault(self, reason: str) -> None:
         """Make the run a fault with ``reason`` (after any fault already named); a signal
@@ -198,6 +207,7 @@ class StreamResult:
                 "jerk": None if self.jerk is None else dict(self.jerk),
                 "acceleration_jump": (None if self.acceleration_jump is None
                                       else dict(self.acceleration_jump)),
+                "feedforward": self.feedforward,
                 "tolerance": None if self.path_tolerance is None else {
                     "goal_time": self.goal_time,
                     "joints": {name: {"path": float(self.path_tolerance[j]),
@@ -206,6 +216,15 @@ class StreamResult:
                 "log": None if self.log_path is None else str(self.log_path),
                 "stopped": self.stopped, "fault": self.fault,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name}
+
+
+def feedforward_summary(joint_names, offset: np.ndarray, torque: np.ndarray) -> dict:
+    """The ``feedforward`` section of a run's summary: per joint the largest |offset|
+    (rad) sent on top of the plan and the largest |torque| (N m) the plan needed."""
+    worst_o = np.abs(offset).max(axis=0) if len(offset) else np.zeros(len(joint_names))
+    worst_t = np.abs(torque).max(axis=0) if len(torque) else np.zeros(len(joint_names))
+    return {"joints": {n: {"offset_max": float(o), "torque_max": float(t)}
+                       for n, o, t in zip(joint_names, worst_o, worst_t)}}
 
 
 def sent_jerk(spans, joint_names) -> tuple[dict[str, float], dict[str, float]]:
@@ -305,6 +324,13 @@ def _sample(traj: PiecewiseCubic, t: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return traj(t), traj(t, derivative=1)
 
 
+def _accelerate(traj: PiecewiseCubic, t: np.ndarray) -> np.ndarray:
+    """Accelerations (N, J) at times t (N,); 0 at and after the end (held at rest)."""
+    a = traj(t, derivative=2)
+    a[np.asarray(t) >= traj.t_end] = 0.0
+    return a
+
+
 class Streamer:
     """Streams trajectories to one open backend at the backend's rate and clock.
 
@@ -351,6 +377,8 @@ class Streamer:
         #: of the S-curve move-to-start where it has either (Robot.planning_jerk)
         self.max_jerk = getattr(robot, "max_jerk", None)
         self.max_acceleration_jump = getattr(robot, "max_acceleration_jump", None)
+        #: the backend's feed-forward (:mod:`trajgen.feedforward`), or None
+        self.feedforward = getattr(backend, "feedforward", None)
         self.planning_jerk = getattr(robot, "planning_jerk", None)
         if list(backend.joint_names) != self.joint_names:
             raise InputError(f"backend joints {list(backend.joint_names)} differ from the "
@@ -565,6 +593,8 @@ class Streamer:
         t_motion = traj.t0 + np.minimum(np.arange(n_motion) / rate,
                                                                 duration)
         q, v = _sample(traj, t_motion)
+        ff = self.feedforward
+        a = _accelerate(traj, t_motion) if ff is not None else None
 
         state = self.backend.read()
         measured = np.asarray(state.positions, dtype=float)
@@ -584,13 +614,20 @@ class Streamer:
         budget = self.step_budget
         jump = held is not None and bool((np.abs(q[0] - held) > budget).any())
         start = measured if held is None else held
+        # the feed-forward's offset at the first setpoint, far from the one the servo
+        # holds (a bus opens holding its present pose, sagged): the arm is lifted onto the
+        # plan during a move-to-start of at least FEEDFORWARD_LIFT_S, not by the motion
+        held_offset = None if ff is None else self.backend.held_offset()
+        lift = (ff is not None and self.move_to_start and np.isfinite(start).all()
+                and bool((np.abs(ff.at_rest(q[0]) - (0.0 if held_offset is None
+                                                      else held_offset)) > budget).any()))
         if state.fault:
             fault = f"backend fault before the first tick: {state.fault}"
         elif not np.isfinite(measured).all():
             j = int(np.flatnonzero(~np.isfinite(measured))[0])
             fault = (f"the measured start pose is unknown: {self.joint_names[j]} read as "
                      f"{measured[j]}")
-        elif np.max(offset) > self.start_tolerance or jump:
+        elif np.max(offset) > self.start_tolerance or jump or lift:
             j = int(np.argmax(offset))
             if not self.move_to_start:
                 fault = (f"measured pose is {offset[j]:.3f} rad from the first setpoint at "
@@ -603,15 +640,20 @@ class Streamer:
                              "step) and move-to-start was refused")
             else:
                 mts_traj, duration = self.plan_move_to_start(start, q[0])
+                if lift and duration < FEEDFORWARD_LIFT_S:
+                    longer = math.ceil(FEEDFORWARD_LIFT_S * rate - 1e-9) / rate
+                    mts_traj, duration = stretch(mts_traj, longer / duration), longer
                 fault = self._move_to_start_breach(mts_traj)
                 spans[0] = mts_traj
                 n_mts = int(round(duration * rate))
                 qm, vm = _sample(mts_traj, np.arange(n_mts) / rate)
-                mts = MoveToStart(start.copy(), q[0].copy(), duration, n_mts)
+                mts = MoveToStart(start.copy(), q[0].copy(), duration, n_mts, lift=lift)
                 if self.announce:
                     self.announce(mts.describe(self.joint_names))
                 q = np.vstack([qm, q])
                 v = np.vstack([vm, v])
+                if a is not None:
+                    a = np.vstack([_accelerate(mts_traj, np.arange(n_mts) / rate), a])
                 phase_split = n_mts
         # Each goal (the first setpoint after a move-to-start, the last of the motion) is
         # held for up to goal_time, until the arm is within its goal tolerance: the rows
@@ -628,6 +670,16 @@ class Streamer:
         parts_v += [v[phase_split:], hold]
         q, v = np.vstack(parts_q), np.vstack(parts_v)
         n = len(q)
+        offset = None
+        if a is not None:
+            parts_a = [a[:phase_split]] + ([hold] if mts is not None else [])
+            a = np.vstack(parts_a + [a[phase_split:], hold])
+            # the rows' times from the motion's start (a move-to-start's are negative)
+            m0 = phase_split + (n_settle if mts is not None else 0)
+            planned = ff.plan(q, v, a, start=self.backend.held_offset(),
+                              times=(np.arange(n) - m0) / rate)   # refused: raises
+            offset = planned.offset
+            ff_summary = feedforward_summary(self.joint_names, offset, planned.torque)
         log = TickLog(n, self.joint_names, rate)
         log.scheduled[:] = np.arange(n) / rate
         log.phase[:phase_split] = MOVE_TO_START
@@ -647,7 +699,9 @@ class Streamer:
                 self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
                               f"ticks at {rate:g} Hz ({self.clock} clock), holding each "
                               f"goal up to {self.goal_time:g} s")
-            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle, offset)
+        if offset is not None:
+            result.feedforward = ff_summary
         result.jerk, result.acceleration_jump = sent_jerk(self._reached(log, *spans),
                                                           self.joint_names)
         return result
@@ -690,7 +744,8 @@ class Streamer:
         over = np.where(np.isfinite(err), err - self.goal_tolerance, np.inf)
         return int(np.argmax(over))
 
-    def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle) -> StreamResult:
+    def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle,
+                offset: np.ndarray | None = None) -> StreamResult:
         backend = self.backend
         read, write = backend.read, backend.write
         n = len(q)
@@ -763,7 +818,8 @@ class Streamer:
                         # first setpoint is sent now
                         a0, a1 = settle_a
                         drop = a1 - k
-                        for arr in (q, v, phase):
+                        for arr in (q, v, phase) if offset is None else (q, v, phase,
+                                                                          offset):
                             arr[k:n - drop] = arr[a1:n].copy()
                         n -= drop
                         m0 = k
@@ -835,7 +891,8 @@ class Streamer:
                              "once")
                     log.n = k + 1
                     break
-                result = write(q[k], v[k])
+                result = (write(q[k], v[k]) if offset is None else
+                          write(q[k], v[k], offset[k]))
                 actual[k] = perf() - t0
                 if realtime:
                     lateness[k] = behind

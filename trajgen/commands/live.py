@@ -42,7 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from trajgen.backends import get_backend
-from trajgen.commands.arguments import (add_backend_arguments, backend_options,
+from trajgen.commands.arguments import (add_backend_arguments, add_feedforward_argument,
+                                        backend_options,
                                         check_backend_numbers, named_by_flag)
 from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
@@ -86,6 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", type=Path, help="robot config (TOML)")
     add_backend_arguments(parser)
     emulated.add_arguments(parser)
+    add_feedforward_argument(parser)
     parser.add_argument("--lookahead", type=float, metavar="S",
                         help="s from a change's arrival to its switch tick, in [0, 10] "
                              "(default: trajgen.live.DEFAULT_LOOKAHEAD_S)")
@@ -678,6 +680,8 @@ def _session(args, signals, robot, backend, server, outputs, options) -> int:
                  f"127.0.0.1:{server.getsockname()[1]}" if server is not None else "stdin")
         _announce(f"live on {args.backend} ({backend.clock}, {backend.rate_hz:g} Hz), "
                   f"{len(robot.joint_names)} joints {list(robot.joint_names)}, reading {where}")
+        if backend.feedforward is None and backend.feedforward_note and not args.no_feedforward:
+            _announce(backend.feedforward_note)
         if server is None:
             client = Channel(sys.stdin.fileno(), sys.stdout.fileno(), "stdin")
             if _serve(session, client) == "drop":

@@ -28,7 +28,8 @@ import numpy as np
 from trajgen.backends import Backend, get_backend
 from trajgen.bridges.rerun import check_rerun_output
 from trajgen.bridges.ros2 import bag_files, bag_inside, check_bag_folder
-from trajgen.commands.arguments import (add_backend_arguments, add_motion_arguments,
+from trajgen.commands.arguments import (add_backend_arguments, add_feedforward_argument,
+                                        add_motion_arguments,
                                         add_policy_arguments, backend_options,
                                         check_backend_numbers,
                                         motion_from_args, named_by_flag, policy_from_args)
@@ -37,6 +38,7 @@ from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
 from trajgen.commands.run_display import Progress, print_summary
 from trajgen.errors import BackendError, InputError, TrajgenError
+from trajgen.feedforward import FeedforwardRefused, check_feedforward
 from trajgen.gate import Gated, check_bounds, pass_gate
 from trajgen.log import TickLog
 from trajgen.robot import Robot
@@ -51,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_policy_arguments(parser, overshoot=True)
     add_backend_arguments(parser)
     emulated.add_arguments(parser)
+    add_feedforward_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--log", type=Path, metavar="PATH",
                         help="tick log, .csv or .npz (default: out/<motion>-run.csv)")
@@ -341,6 +344,12 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
         print(f"trajgen: {args.motion}: refusing to run: {gated.refusal}", file=sys.stderr)
         return 1
     _report_changes(gated)
+    if backend.feedforward is not None:
+        # a torque or a setpoint beyond the servo's: refused before the backend opens
+        try:
+            check_feedforward(backend.feedforward, gated.trajectory, rate)
+        except FeedforwardRefused as exc:
+            raise exc.located(args.motion) from None
     interactive = not args.quiet and sys.stderr.isatty()
     video_before = modification_time(outputs.get("video"))
     start_ns = time.time_ns()            # the run's clock, for the bag's stamps
@@ -350,6 +359,9 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     paths = None
     try:
         with backend, Progress(rate, interactive) as progress:
+            if (backend.feedforward is None and backend.feedforward_note
+                    and not args.no_feedforward):
+                _announce(backend.feedforward_note)      # opened: the run goes ahead
             if backend.bus_limit_hz != budget:
                 # open() settled the read (Fast Sync Read needs every servo's firmware)
                 _warn_above_bus_budget(backend, rate)
@@ -359,7 +371,11 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                                 path_tolerance=args.path_tolerance,
                                 goal_tolerance=args.goal_tolerance, goal_time=args.goal_time,
                                 progress=progress if interactive else None)
-            result = streamer.run(gated.trajectory, gated.report, log_path=outputs["log"])
+            try:
+                result = streamer.run(gated.trajectory, gated.report,
+                                      log_path=outputs["log"])
+            except FeedforwardRefused as exc:      # a move-to-start the servo cannot serve
+                raise exc.located(args.motion) from None
             signals.abort = False        # from here a signal is noted, the stop not cut
             progress.finish(result.log.n)
             if "plot" in outputs and result.log.n:

@@ -3,8 +3,12 @@
 The 3D panel draws the intended tool path (:class:`trajgen.tool.ToolPath`), the planned
 one (forward kinematics of the joint trajectory that will be played) and, for a run, the
 measured one, with every keyframe pose as a small RGB frame (x red, y green, z blue, the
-tool site's axes).  Beside it, the planned (and measured) distance from the intended
-position, mm, and angle from the intended orientation, deg, with the motion's tolerance.
+tool site's axes).  Beside it, the planned distance from the intended position, mm, and
+angle from the intended orientation, deg, with the motion's tolerance; for a run, on an
+axis of its own (right, its scale from 0 to above its largest value and the tracking
+tolerance), the measured tool's distance and angle from the commanded tool on the same
+tick, what :mod:`trajgen.tool_tracking` checks.  The deviation panels' legend is below
+the figure, outside every axis, so it hides no curve.
 matplotlib is imported through :mod:`trajgen.plotting` (Agg backend).
 """
 
@@ -20,7 +24,11 @@ from trajgen.plotting import _fit_3d, _pyplot, _save
 from trajgen.tool import ToolPlan, rotation_angle_deg
 
 INTENDED, PLANNED, MEASURED = "intended", "planned (FK of the joint trajectory)", "measured"
+#: the measured tool's deviation from the commanded tool (right axis)
+TRACKED = "measured tool − commanded tool (right axis)"
 _COLORS = {INTENDED: "0.55", PLANNED: "tab:blue", MEASURED: "tab:orange"}
+#: headroom above the largest value of the measured deviation's axis
+HEADROOM = 1.1
 
 
 def _rotation_matrices(q: np.ndarray) -> np.ndarray:
@@ -52,21 +60,15 @@ def tool_figure(plan: ToolPlan, trajectory: PiecewiseCubic | None = None, *,
     path = plan.path
     t_path = np.linspace(path.t0, path.t_end, 400)
     want = path.position(t_path)
-    fig = plt.figure(figsize=(14, 7.5), layout="constrained")
+    fig = plt.figure(figsize=(14, 8), layout="constrained")
     grid = fig.add_gridspec(2, 2, width_ratios=(1.25, 1))
     ax3 = fig.add_subplot(grid[:, 0], projection="3d")
     ax3.plot(*want.T, color=_COLORS[INTENDED], lw=4.0, alpha=0.6, label=INTENDED)
     ax3.plot(*dev.positions.T, color=_COLORS[PLANNED], lw=1.2, label=PLANNED)
-    measured_dev = measured_deg = None
+    tracked = None
     if measured is not None and len(measured[0]):
-        mt, mxyz = measured[0], measured[1]
-        ax3.plot(*mxyz.T, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED)
-        inside = (mt >= path.t0) & (mt <= path.t_end)
-        measured_dev = (mt[inside], np.linalg.norm(
-            mxyz[inside] - path.position(mt[inside]), axis=1) * 1e3)
-        if len(measured) > 2:
-            measured_deg = (mt[inside], rotation_angle_deg(
-                measured[2][inside], path.orientation(mt[inside])))
+        ax3.plot(*measured[1].T, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED)
+        tracked = tracked_deviation(plan, trajectory, *measured)
     pts = np.vstack([want, dev.positions, path.positions] +
                     ([measured[1]] if measured is not None and len(measured[1]) else []))
     centre = (pts.max(axis=0) + pts.min(axis=0)) / 2
@@ -93,29 +95,81 @@ def tool_figure(plan: ToolPlan, trajectory: PiecewiseCubic | None = None, *,
     mm, deg = plan.tolerance
     ax_p = fig.add_subplot(grid[0, 1])
     ax_p.plot(dev.times, dev.position_mm, color=_COLORS[PLANNED], lw=1.2, label=PLANNED)
-    if measured_dev is not None:
-        ax_p.plot(*measured_dev, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED)
     ax_p.axhline(mm, color="tab:red", ls="--", lw=1.0, label=f"tolerance {mm:g} mm")
-    ax_p.set_ylabel("distance from the intended position (mm)", fontsize=8)
-    ax_p.set_title(f"position deviation: planned max {dev.max_mm:.3g} mm", fontsize=9)
+    ax_p.set_ylabel("planned: distance from the intended position (mm)", fontsize=8)
     ax_o = fig.add_subplot(grid[1, 1], sharex=ax_p)
     ax_o.plot(dev.times, dev.orientation_deg, color=_COLORS[PLANNED], lw=1.2, label=PLANNED)
-    if measured_deg is not None:
-        ax_o.plot(*measured_deg, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED)
     ax_o.axhline(deg, color="tab:red", ls="--", lw=1.0, label=f"tolerance {deg:g} deg")
-    ax_o.set_ylabel("angle from the intended orientation (deg)", fontsize=8)
+    ax_o.set_ylabel("planned: angle from the intended orientation (deg)", fontsize=8)
     ax_o.set_xlabel("time (s)", fontsize=8)
-    ax_o.set_title(f"orientation deviation: planned max {dev.max_deg:.3g} deg", fontsize=9)
+    titles = [f"position deviation: planned max {dev.max_mm:.3g} mm",
+              f"orientation deviation: planned max {dev.max_deg:.3g} deg"]
     for ax in (ax_p, ax_o):
         ax.set_yscale("symlog", linthresh=min(mm, deg) * 1e-2)
         ax.set_ylim(0, None)
         ax.grid(True, alpha=0.25)
         ax.tick_params(labelsize=7)
-        ax.legend(fontsize=8, loc="upper right")
+    axes = [ax_p, ax_o]
+    if tracked is not None:
+        t, values = tracked[0], tracked[1:]
+        for n, (ax, unit) in enumerate(((ax_p, "mm"), (ax_o, "deg"))):
+            twin = measured_axis(ax, t, values[n], plan.tracking[n], unit)
+            axes.append(twin)
+            seen = values[n][np.isfinite(values[n])]
+            titles[n] += (f"; measured max {seen.max():.3g} {unit} from the commanded tool"
+                          if seen.size else "")
+    ax_p.set_title(titles[0], fontsize=9)
+    ax_o.set_title(titles[1], fontsize=9)
+    _deviation_legend(fig, axes)
     if title:
         fig.suptitle(textwrap.fill(title, 160), fontsize=10)
     _fit_3d(fig, ax3)
     return fig
+
+
+def tracked_deviation(plan: ToolPlan, trajectory: PiecewiseCubic | None, times: np.ndarray,
+                      xyz: np.ndarray, quat: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The measured tool against the commanded tool at the same times: times (M,) s on
+    the motion's clock, measured tool positions (M, 3) m and quaternions (M, 4) (None:
+    no angle) -> (times, mm (M,), deg (M,), NaN without quaternions).  The commanded
+    tool is the FK of ``trajectory`` (default: the plan's fit) at those times, held at
+    its ends: the setpoint the streamer sent on that tick."""
+    traj = plan.trajectory if trajectory is None else trajectory
+    times = np.asarray(times, dtype=float)
+    cxyz, cquat = plan.kinematics.forward(traj(np.clip(times, traj.t0, traj.t_end)))
+    mm = np.linalg.norm(np.asarray(xyz) - cxyz, axis=1) * 1e3
+    deg = (np.full(len(times), np.nan) if quat is None
+           else rotation_angle_deg(np.asarray(quat), cquat))
+    return times, mm, deg
+
+
+def measured_axis(ax, times: np.ndarray, values: np.ndarray, tracking: float, unit: str):
+    """The measured deviation (M,) ``unit`` at ``times`` (M,) s on a y axis of its own
+    on the right of ``ax`` (linear, from 0 to HEADROOM x the larger of its largest value
+    and the ``tracking`` tolerance, which it draws): the new axis."""
+    twin = ax.twinx()
+    color = _COLORS[MEASURED]
+    twin.plot(times, values, color=color, lw=1.0, ls="--", label=TRACKED)
+    twin.axhline(tracking, color=color, ls=":", lw=1.2,
+                 label=f"tracking {tracking:g} {unit} (right axis)")
+    seen = values[np.isfinite(values)]
+    top = max(float(seen.max()) if seen.size else 0.0, tracking)
+    twin.set_ylim(0.0, HEADROOM * top)
+    twin.set_ylabel(f"measured − commanded tool ({unit})", fontsize=8, color=color)
+    twin.tick_params(axis="y", labelsize=7, colors=color)
+    return twin
+
+
+def _deviation_legend(fig, axes):
+    """One legend for the deviation panels (an entry per label drawn on any of ``axes``,
+    once), below the figure: outside every axis, it hides no curve."""
+    handles: dict = {}
+    for ax in axes:
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    return fig.legend(list(handles.values()), list(handles), loc="outside lower right",
+                      ncol=3, fontsize=8)
 
 
 def plot_tool(plan: ToolPlan, path: str | Path, trajectory: PiecewiseCubic | None = None,

@@ -45,7 +45,11 @@ Safety guards, whatever the trajectory says:
   of a move-to-start and of the motion the streamer holds it (log phase SETTLE) until every joint is within its goal tolerance
   of it, for at most ``goal_time`` s.  A move-to-start that does not arrive never starts
   the motion.  Any breach is a fault naming the joint, the time, the error and the
-  tolerance, and the backend's stop policy is applied.
+  tolerance, and the backend's stop policy is applied;
+* a tool-space motion's tool (``tool``, a :class:`~trajgen.tool_tracking.ToolTracking`):
+  on every tick of the motion, after the joints' path tolerance, the measured tool
+  against the commanded tool within the motion's tracking tolerance; a breach is a
+  fault in the same way, naming the time, the mm and the deg.
 
 The result reports what was sent (:meth:`StreamResult.summary`): per joint the largest
 |jerk| and the largest acceleration jump, exact from the trajectory pieces over the span
@@ -130,6 +134,9 @@ class StreamResult:
     #: what was sent (:func:`sent_jerk`); None where the streamer did not know the pieces
     jerk: dict | None = None
     acceleration_jump: dict | None = None
+    #: a tool-space motion's :class:`~trajgen.tool_tracking.ToolTracking` (its figures
+    #: per tick of the motion), or None
+    tool: object | None = None
 
     def add_fault(self, reason: str) -> None:
         """Make the run a fault with ``reason`` (after any fault already named); a signal
@@ -203,6 +210,7 @@ class StreamResult:
                     "joints": {name: {"path": float(self.path_tolerance[j]),
                                       "goal": float(self.goal_tolerance[j])}
                                for j, name in enumerate(self.log.joint_names)}},
+                "tool": None if self.tool is None else self.tool.summary(),
                 "log": None if self.log_path is None else str(self.log_path),
                 "stopped": self.stopped, "fault": self.fault,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name}
@@ -546,9 +554,11 @@ class Streamer:
 
     # -- the run ------------------------------------------------------------------------
     def run(self, traj: PiecewiseCubic, report: CheckReport | None,
-            log_path: str | Path | None = None) -> StreamResult:
+            log_path: str | Path | None = None, tool=None) -> StreamResult:
         """Stream ``traj`` once; ``report`` is its exact check (from rest), which must
-        have no hard violation.
+        have no hard violation.  tool: a tool-space motion's
+        :class:`~trajgen.tool_tracking.ToolTracking`, given the motion's setpoints before
+        the first write and every motion tick's measured joints (None: no tool check).
 
         Raises CheckFailed (hard violations) or InputError (joint mismatch) before anything
         is sent; every other ending is a :class:`StreamResult`.
@@ -565,6 +575,8 @@ class Streamer:
         t_motion = traj.t0 + np.minimum(np.arange(n_motion) / rate,
                                                                 duration)
         q, v = _sample(traj, t_motion)
+        if tool is not None:
+            tool.prepare(q)
 
         state = self.backend.read()
         measured = np.asarray(state.positions, dtype=float)
@@ -647,7 +659,8 @@ class Streamer:
                 self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
                               f"ticks at {rate:g} Hz ({self.clock} clock), holding each "
                               f"goal up to {self.goal_time:g} s")
-            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle, tool)
+        result.tool = tool
         result.jerk, result.acceleration_jump = sent_jerk(self._reached(log, *spans),
                                                           self.joint_names)
         return result
@@ -690,7 +703,8 @@ class Streamer:
         over = np.where(np.isfinite(err), err - self.goal_tolerance, np.inf)
         return int(np.argmax(over))
 
-    def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle) -> StreamResult:
+    def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle,
+                tool=None) -> StreamResult:
         backend = self.backend
         read, write = backend.read, backend.write
         n = len(q)
@@ -817,6 +831,13 @@ class Streamer:
                         at = (k - m0 if ph == MOTION else k) * period
                         fault = (f"path tolerance: {self.joint_names[j]} {err[j]:.3f} rad off "
                                  f"at t={at:.2f} s{during} (tolerance {path_tol[j]:g} rad)")
+                        log.n = k + 1
+                        break
+                if ph == MOTION and tool is not None:
+                    breach = tool.check(k - m0, measured[k])
+                    if breach is not None:
+                        status[k] = FAULT
+                        stopped, fault = "fault", breach
                         log.n = k + 1
                         break
                 if k - last > max_gap_ticks:

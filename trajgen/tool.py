@@ -33,6 +33,9 @@ file's ``units``; R = Rz(yaw) Ry(pitch) Rx(roll)).  From them:
    it leaves from) and the tool's deviation from the intended path (FK of the played
    joint trajectory at the robot's rate, mm and deg) beyond ``tolerance``
    (kind ``tool_deviation``, hard).
+4. ``tracking`` (mm, deg; default :data:`DEFAULT_TRACKING_MM`,
+   :data:`DEFAULT_TRACKING_DEG`): how far the measured tool may be from the commanded
+   tool on a tick of the run, checked by :mod:`trajgen.tool_tracking`.
 """
 
 from __future__ import annotations
@@ -65,6 +68,13 @@ DEFAULT_ORIENTATION_DEG = 1.0
 #: The loosest tool tolerances a file may give (mm, degrees)
 MAX_POSITION_MM = 50.0
 MAX_ORIENTATION_DEG = 30.0
+#: Default tracking tolerance of the measured tool against the commanded tool: mm, deg.
+DEFAULT_TRACKING_MM = 10.0
+DEFAULT_TRACKING_DEG = 5.0
+#: The loosest tracking tolerances a file may give (mm, degrees): beyond them a tool
+#: that left the path entirely would still pass
+MAX_TRACKING_MM = 500.0
+MAX_TRACKING_DEG = 90.0
 #: How far from 1 a file's quaternion norm may be.
 UNIT_NORM_TOLERANCE = 1e-6
 #: Names of the tool's rows in a report, after the robot's joints.
@@ -299,15 +309,25 @@ class ToolKinematics:
         """The robot's joints (J,) rad in the initial state."""
         return self.q0[self.qpos].copy()
 
-    def forward(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tool site (N, 3) m and (N, 4) quaternions for joint positions (N, J) rad."""
+    def new_data(self):
+        """A MuJoCo MjData of the model of its own (for :meth:`forward` in another
+        thread than the plan's)."""
+        from trajgen.backends.mujoco.model import import_mujoco
+
+        return import_mujoco().MjData(self.model)
+
+    def forward(self, positions: np.ndarray, data=None) -> tuple[np.ndarray, np.ndarray]:
+        """Tool site (N, 3) m and (N, 4) quaternions for joint positions (N, J) rad; the
+        MJCF's other joints at the initial state.  data: the MjData to compute in (default:
+        this object's own)."""
         from trajgen.backends.mujoco.model import import_mujoco
 
         mujoco = import_mujoco()
         positions = np.atleast_2d(positions)
         xyz = np.empty((len(positions), 3))
         quat = np.empty((len(positions), 4))
-        data, model, site = self.data, self.model, self.site_id
+        data = self.data if data is None else data
+        model, site = self.model, self.site_id
         data.qpos[:] = self.q0
         for n, q in enumerate(positions):
             data.qpos[self.qpos] = q
@@ -453,7 +473,8 @@ class ToolPlan:
     tolerance: (mm, deg); sample_times (N,) s and sample_joints (N, J) rad: the IK
     solutions; residual_mm / residual_deg (N,): their residuals; trajectory: the
     monotone joint fit through them; kinematics: the model for FK; rate_hz: how densely
-    the deviation is sampled (the robot's rate)."""
+    the deviation is sampled (the robot's rate); tracking: (mm, deg) how far the measured
+    tool may be from the commanded tool on a tick of a run."""
 
     path: ToolPath
     tolerance: tuple[float, float]
@@ -464,6 +485,7 @@ class ToolPlan:
     trajectory: PiecewiseCubic
     kinematics: ToolKinematics
     rate_hz: float
+    tracking: tuple[float, float] = (DEFAULT_TRACKING_MM, DEFAULT_TRACKING_DEG)
     _deviations: dict = field(default_factory=dict, repr=False)
 
     def deviation(self, trajectory: PiecewiseCubic | None = None) -> Deviation:
@@ -530,7 +552,8 @@ class ToolPlan:
         return (f"tool space: {path.kind} path, {blend}, {keys} keyframes; IK at "
                 f"{self.sample_times.size} samples, monotone joint fit; deviation max "
                 f"{dev.max_mm:.3f} mm, {dev.max_deg:.3f} deg (tolerance "
-                f"{self.tolerance[0]:g} mm, {self.tolerance[1]:g} deg)")
+                f"{self.tolerance[0]:g} mm, {self.tolerance[1]:g} deg; tracking "
+                f"{self.tracking[0]:g} mm, {self.tracking[1]:g} deg)")
 
     def to_dict(self, trajectory: PiecewiseCubic | None = None) -> dict:
         dev = self.deviation(trajectory)
@@ -540,6 +563,8 @@ class ToolPlan:
                 "deviation": {"position_mm": dev.max_mm, "orientation_deg": dev.max_deg},
                 "tolerance": {"position_mm": self.tolerance[0],
                               "orientation_deg": self.tolerance[1]},
+                "tracking": {"position_mm": self.tracking[0],
+                             "orientation_deg": self.tracking[1]},
                 "ik_residual": {"position_mm": float(self.residual_mm.max()),
                                 "orientation_deg": float(self.residual_deg.max())}}
 
@@ -567,10 +592,13 @@ def sample_times(path: ToolPath, rate_hz: float) -> np.ndarray:
 def solve_path(robot: Robot, path: ToolPath, *, tolerance: tuple[float, float] = (
         DEFAULT_POSITION_MM, DEFAULT_ORIENTATION_DEG), seed: ArrayLike | None = None,
         ik_rate_hz: float | None = None, file: Any = None,
-        kinematics: ToolKinematics | None = None) -> ToolPlan:
+        kinematics: ToolKinematics | None = None,
+        tracking: tuple[float, float] = (DEFAULT_TRACKING_MM, DEFAULT_TRACKING_DEG)
+        ) -> ToolPlan:
     """IK along ``path`` and the monotone joint fit (see the module docstring).
 
-    tolerance: (mm, deg) the IK residual and the tool's deviation may reach; seed (J,)
+    tolerance: (mm, deg) the IK residual and the tool's deviation may reach; tracking:
+    (mm, deg) the measured tool's distance from the commanded tool a run allows; seed (J,)
     rad: where IK starts (default: the robot's initial state); ik_rate_hz: IK samples per
     second (default :data:`IK_RATE_HZ`).  An unreachable sample is
     :class:`UnreachablePose` naming the keyframe (or the time) and the residual.
@@ -603,7 +631,8 @@ def solve_path(robot: Robot, path: ToolPath, *, tolerance: tuple[float, float] =
                      f"{tolerance[1]:g} deg (move it nearer the base or change its "
                      "orientation)")
     traj = monotone(t, q, joint_names=robot.joint_names)
-    return ToolPlan(path, tolerance, t, q, res_mm, res_deg, traj, kin, float(robot.rate_hz))
+    return ToolPlan(path, tolerance, t, q, res_mm, res_deg, traj, kin, float(robot.rate_hz),
+                    tracking=(float(tracking[0]), float(tracking[1])))
 
 
 def _keyframe_at(path: ToolPath, t: float) -> int | None:
@@ -629,7 +658,7 @@ def _key(path: ToolPath, t: float) -> str:
 # ------------------------------------------------------------------------ motion files
 #: Top-level keys of a tool-space motion file, and of its keyframes.
 TOOL_MOTION_KEYS = {"robot", "space", "kind", "units", "orientation_blend", "tolerance",
-                    "seed", "keyframes", "description"}
+                    "tracking", "seed", "keyframes", "description"}
 TOOL_KEYFRAME_KEYS = {"time", "position", "orientation", "rpy"}
 
 
@@ -670,18 +699,24 @@ def _orientation(kt, scale: float) -> np.ndarray:
     return q / norm
 
 
-def _tolerance(top) -> tuple[float, float]:
-    tt = top.table("tolerance")
+def _tolerance(top, key: str = "tolerance", defaults=(DEFAULT_POSITION_MM,
+               DEFAULT_ORIENTATION_DEG), most=(MAX_POSITION_MM, MAX_ORIENTATION_DEG)
+               ) -> tuple[float, float]:
+    """The (mm, deg) table ``key`` of a tool-space motion file: ``tolerance`` (the plan's
+    deviation and the IK residual) or, with its defaults and bounds, ``tracking`` (the
+    measured tool against the commanded tool)."""
+    tt = top.table(key)
     tt.unknown_keys({"position_mm", "orientation_deg"})
-    mm = tt.number("position_mm", default=DEFAULT_POSITION_MM, positive=True)
-    deg = tt.number("orientation_deg", default=DEFAULT_ORIENTATION_DEG, positive=True)
+    mm = tt.number("position_mm", default=defaults[0], positive=True)
+    deg = tt.number("orientation_deg", default=defaults[1], positive=True)
     # IK converges to a fraction of the tolerance: a huge one would let it stop at the
-    # seed pose and call any path "within tolerance"
-    for key, value, most, unit in (("position_mm", mm, MAX_POSITION_MM, "mm"),
-                                   ("orientation_deg", deg, MAX_ORIENTATION_DEG, "deg")):
-        if value > most:
-            raise tt.error(key, value, "too loose to mean anything",
-                           f"a tolerance in (0, {most:g}] {unit}")
+    # seed pose and call any path "within tolerance"; a huge tracking tolerance would
+    # pass an arm that never left its start
+    for name, value, bound, unit in (("position_mm", mm, most[0], "mm"),
+                                     ("orientation_deg", deg, most[1], "deg")):
+        if value > bound:
+            raise tt.error(name, value, "too loose to mean anything",
+                           f"a tolerance in (0, {bound:g}] {unit}")
     return float(mm), float(deg)
 
 
@@ -726,6 +761,8 @@ def read_tool_motion(top, path: Path, robot: Robot, scale: float, keyframe_times
                         "orientation is the spherical Bezier of the keyframes)",
                         "no orientation_blend with kind = 'bezier'")
     tolerance = _tolerance(top)
+    tracking = _tolerance(top, "tracking", (DEFAULT_TRACKING_MM, DEFAULT_TRACKING_DEG),
+                          (MAX_TRACKING_MM, MAX_TRACKING_DEG))
     frames = top.array_of_tables("keyframes")
     if len(frames) < 2:
         raise top.error("keyframes", len(frames), "too few keyframes", "at least 2")
@@ -762,4 +799,4 @@ def read_tool_motion(top, path: Path, robot: Robot, scale: float, keyframe_times
         raise ConfigError(exc.problem, file=exc.file, key=exc.key, value=exc.value,
                           expected=exc.expected) from None
     return solve_path(robot, tool_path, tolerance=tolerance, seed=seed, file=path,
-                      kinematics=kin)
+                      kinematics=kin, tracking=tracking)

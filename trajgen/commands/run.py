@@ -161,9 +161,19 @@ def _nothing_sent(robot: Robot | None) -> dict[str, float]:
     return {name: 0.0 for name in (robot.joint_names if robot is not None else ())}
 
 
+def _planned_tool(motion, trajectory) -> dict | None:
+    """The summary's ``tool`` section of a tool-space motion that streamed nothing (its
+    plan's figures only), or None for a joint-space one."""
+    if motion is None or motion.tool is None:
+        return None
+    from trajgen.tool_tracking import planned_summary
+
+    return planned_summary(motion.tool, trajectory)
+
+
 def _refused(gated: Gated, robot: Robot) -> dict:
     """The ``--json`` object of a run the gate refused: nothing was sent."""
-    return {"ok": False, "ticks": 0, "late": 0, "skipped": 0,
+    return {"tool": _planned_tool(gated.motion, gated.trajectory),"ok": False, "ticks": 0, "late": 0, "skipped": 0,
             "lateness_us": {"p50": 0.0, "p99": 0.0, "max": 0.0}, "drift_ticks": 0.0,
             "tracking": {name: {"rms": None, "max": None} for name in robot.joint_names},
             "margin": {name: {"path": None, "goal": None} for name in robot.joint_names},
@@ -242,7 +252,8 @@ def write_rerun(path: Path | None, result: StreamResult, gated: Gated, backend, 
 
 def _tool_plot(gated: Gated, result: StreamResult, plot: Path, title: str) -> Path:
     """A tool-space motion's run: its tool figure (intended, planned and measured tool
-    path, FK of the measured joints of the motion's ticks) beside the run's plot."""
+    path, FK of the measured joints of the motion's ticks, and the measured tool's
+    distance from the commanded one, checked on each tick) beside the run's plot."""
     from trajgen.log import MOTION
     from trajgen.plot_tool import plot_tool
 
@@ -275,7 +286,7 @@ def _interrupted(args: argparse.Namespace, robot: Robot | None, backend: Backend
             "margin": {n: {"path": None, "goal": None}
                        for n in (robot.joint_names if robot is not None else ())},
             "jerk": _nothing_sent(robot), "acceleration_jump": _nothing_sent(robot),
-            "tolerance": None,
+            "tolerance": None, "tool": None,
             "log": None, "files": {}, "stopped": "signal" if fault is None else "fault",
             "fault": fault, "signal": name, "exit_code": code}))
     print(f"trajgen: interrupted by {name}", file=sys.stderr)
@@ -353,7 +364,13 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                                 path_tolerance=args.path_tolerance,
                                 goal_tolerance=args.goal_tolerance, goal_time=args.goal_time,
                                 progress=progress if interactive else None)
-            result = streamer.run(gated.trajectory, gated.report, log_path=outputs["log"])
+            tool = None
+            if motion.tool is not None:      # the tool checked where it is, every tick
+                from trajgen.tool_tracking import ToolTracking
+
+                tool = ToolTracking(motion.tool, gated.trajectory, rate)
+            result = streamer.run(gated.trajectory, gated.report, log_path=outputs["log"],
+                                  tool=tool)
             signals.abort = False        # from here a signal is noted, the stop not cut
             progress.finish(result.log.n)
             if "plot" in outputs and result.log.n:

@@ -88,6 +88,9 @@ def print_summary(result: StreamResult, summary: dict) -> None:
     jerk_line = _largest_line(summary)
     if jerk_line:
         lines.append(jerk_line)
+    tool_line = _tool_line(summary.get("tool"))
+    if tool_line:
+        lines.append(tool_line)
     buses = summary.get("buses") or {}
     if len(buses) > 1:
         for name, counters in buses.items():
@@ -97,6 +100,24 @@ def print_summary(result: StreamResult, summary: dict) -> None:
     for what, path in summary["files"].items():
         lines.append(f"{what + ' ':<6}{path}")
     console.print("\n".join(lines), highlight=False, soft_wrap=True)
+
+
+def _tool_line(tool: dict | None) -> str | None:
+    """"tool: measured ... from the commanded tool ..., planned ... from the intended
+    path" of a tool-space motion's run, or None."""
+    if not tool:
+        return None
+    track, plan = tool["tracking"], tool["planned"]
+    out = (f"tool: planned {plan['position_mm']:.3g} mm, {plan['orientation_deg']:.3g} deg "
+           "from the intended path; ")
+    worst = tool["worst"]
+    if worst is None:
+        return out + "nothing measured during the motion"
+    m = tool["measured"]
+    return out + (f"measured max {m['position_mm']:.3g} mm, {m['orientation_deg']:.3g} deg "
+                  f"from the commanded tool (tracking {track['position_mm']:g} mm, "
+                  f"{track['orientation_deg']:g} deg; nearest at t={worst['time']:.3f} s: "
+                  f"{worst['position_mm']:.3g} mm, {worst['orientation_deg']:.3g} deg)")
 
 
 def _largest_line(summary: dict) -> str | None:

@@ -1,7 +1,8 @@
 """Adversarial corpus for tool-space motion files (``space = "tool"``, trajgen.tool): each
 case mutates ONE thing of a valid tool motion of the WidowX 250 (positions, orientations
-and rpy, times, the tolerance, the seed, the path kind, the orientation blend) and runs
-``check --json``, ``plot`` and ``run --json`` in the adversarial sandbox
+and rpy, times, the tolerance, the tracking tolerance, the seed, the path kind, the
+orientation blend) and runs ``check --json``, ``plot`` and ``run --json`` in the
+adversarial sandbox
 (tests/adversarial): bad input exits 2 with one line naming motion.toml and the key, no
 traceback or Python warning, one JSON object, no backend opened, no file written; a
 target out of reach (or absurdly far) is refused at exit 1 naming its keyframe, in
@@ -28,6 +29,8 @@ def tool_doc() -> dict:
     return {
         "robot": "robot.toml", "space": "tool", "kind": "catmull_rom", "units": "deg",
         "tolerance": {"position_mm": 1.0, "orientation_deg": 1.0},
+        # above the 20-26 mm the arm sags without feed-forward (issue 20 item 1)
+        "tracking": {"position_mm": 40.0, "orientation_deg": 15.0},
         "keyframes": [
             {"time": 0.0, "position": [0.32, -0.04, 0.20], "rpy": [0, 50, 0]},
             {"time": 1.0, "position": [0.32, 0.0, 0.22], "rpy": [0, 50, 0]},
@@ -78,6 +81,16 @@ ROWS = [
     ("tolerance-string", ("tolerance", "position_mm"), "1", ["tolerance.position_mm"], BAD),
     ("tolerance-unknown", ("tolerance", "position_m"), 1.0, ["tolerance.position_m"], BAD),
     ("tolerance-tiny", ("tolerance", "position_mm"), 1e-300, [], ANY),
+    ("tracking-zero", ("tracking", "position_mm"), 0.0, ["tracking.position_mm"], BAD),
+    ("tracking-negative", ("tracking", "orientation_deg"), -5.0,
+     ["tracking.orientation_deg"], BAD),
+    ("tracking-nan", ("tracking", "position_mm"), NAN, ["tracking.position_mm"], BAD),
+    ("tracking-inf", ("tracking", "orientation_deg"), INF, ["tracking.orientation_deg"], BAD),
+    ("tracking-huge", ("tracking", "position_mm"), 1e9, ["tracking.position_mm"], BAD),
+    ("tracking-string", ("tracking", "position_mm"), "10", ["tracking.position_mm"], BAD),
+    ("tracking-unknown", ("tracking", "position_m"), 10.0, ["tracking.position_m"], BAD),
+    ("tracking-not-a-table", ("tracking",), 10.0, ["tracking"], BAD),
+    ("tracking-tiny", ("tracking", "position_mm"), 1e-300, [], ANY),
     ("seed-short", ("seed",), [0, 0], ["seed"], BAD),
     ("seed-nan", ("seed",), [0, NAN, 0, 0, 0, 0], ["seed[1]"], BAD),
     ("seed-string", ("seed",), "home", ["seed"], BAD),
@@ -146,7 +159,8 @@ def _judge(sandbox, argv, cwd, needles, expect):
 #: reading of a tool motion is one function for every verb, so a sample of each kind
 #: of key keeps the corpus fast
 EVERY_VERB = {"position-nan", "position-1e308", "position-1e4", "rpy-inf", "no-orientation",
-              "time-backwards", "tolerance-huge", "seed-outside", "kind-hermite",
+              "time-backwards", "tolerance-huge", "tracking-huge", "tracking-tiny",
+              "seed-outside", "kind-hermite",
               "bezier-middle-time", "bezier-far-control"}
 
 

@@ -31,6 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "configs" / "robots"
 MOTIONS = ROOT / "configs" / "motions"
 TOL_MM, TOL_DEG = 1.0, 1.0
+#: the tracking tolerance of the motions written here: above the 20-26 mm the arm sags
+#: without feed-forward (the shipped motions at the default are in test_tool_tracking.py)
+TRACKING = "tracking = { position_mm = 40.0, orientation_deg = 15.0 }"
 #: where each arm draws: a point in front of it at a comfortable height, tool pitch (deg)
 ARMS = {"vx300s": ((0.40, 0.0, 0.25), 50.0), "wx250s": ((0.32, 0.0, 0.20), 50.0)}
 
@@ -52,7 +55,7 @@ def _motion_file(tmp_path: Path, arm: str, keyframes: list[str], *, kind="catmul
     robot = robot or ROBOTS / f"{arm}.toml"
     text = (f'robot = "{robot}"\nspace = "tool"\nkind = "{kind}"\nunits = "deg"\n'
             f"tolerance = {{ position_mm = {TOL_MM}, orientation_deg = {TOL_DEG} }}\n"
-            f"{extra}\n" + "\n".join(keyframes))
+            f"{TRACKING}\n{extra}\n" + "\n".join(keyframes))
     path = tmp_path / name
     path.write_text(text)
     return path
@@ -484,7 +487,11 @@ def test_check_plot_and_run_plot_of_a_tool_motion(tmp_path, capsys):
     assert "arc-joints.png" in capsys.readouterr().out
     assert (tmp_path / "arc.png").stat().st_size > 10_000
     assert (tmp_path / "arc-joints.png").stat().st_size > 10_000
-    assert main(["run", str(path), "--json", "--quiet", "--plot", str(tmp_path / "run.png"),
+    # run: a copy tracked loosely (test_tool_tracking.py runs the shipped one)
+    copy = tmp_path / "arc_copy.toml"
+    copy.write_text(path.read_text().replace('"../robots/', f'"{ROBOTS}/').replace(
+        "tolerance = {", f"{TRACKING}\ntolerance = {{"))
+    assert main(["run", str(copy), "--json", "--quiet", "--plot", str(tmp_path / "run.png"),
                  "--log", str(tmp_path / "run.csv")]) == 0
     files = json.loads(capsys.readouterr().out)["files"]
     assert Path(files["tool_plot"]).stat().st_size > 10_000

@@ -2,6 +2,9 @@
 or to the bus the command line named, through the same gate and streamer as
 ``trajgen run``; what was commanded and measured comes back for the page.
 
+A tool-space motion's run checks its measured tool every tick, as ``trajgen run`` does
+(:mod:`trajgen.tool_tracking`); the summary sent back has its ``tool`` section.
+
 A run happens in a worker thread.  A stop signal the editor receives while one streams
 is handed to it (:meth:`Run.stop`): the stream ends at its next tick with the backend's
 stop policy, as ``trajgen run`` does on SIGINT.
@@ -59,10 +62,15 @@ class Run:
         # The streamer takes the active StopSignals as its own (none is installed outside
         # the main thread): this run's, so stop() reaches it.
         previous, StopSignals._active = StopSignals._active, self._signals
+        tool = None
+        if motion.tool is not None:        # a tool-space motion: its tool checked too
+            from trajgen.tool_tracking import ToolTracking
+
+            tool = ToolTracking(motion.tool, self.gated.trajectory, robot.rate_hz)
         try:
             with backend:
                 result = Streamer(backend, robot, move_to_start=True).run(
-                    self.gated.trajectory, self.gated.report)
+                    self.gated.trajectory, self.gated.report, tool=tool)
         finally:
             StopSignals._active = previous
         self.result = result

@@ -173,12 +173,13 @@ def _planned_tool(motion, trajectory) -> dict | None:
 
 def _refused(gated: Gated, robot: Robot) -> dict:
     """The ``--json`` object of a run the gate refused: nothing was sent."""
-    return {"tool": _planned_tool(gated.motion, gated.trajectory),"ok": False, "ticks": 0, "late": 0, "skipped": 0,
+    return {"ok": False, "ticks": 0, "late": 0, "skipped": 0,
             "lateness_us": {"p50": 0.0, "p99": 0.0, "max": 0.0}, "drift_ticks": 0.0,
             "tracking": {name: {"rms": None, "max": None} for name in robot.joint_names},
             "margin": {name: {"path": None, "goal": None} for name in robot.joint_names},
             "jerk": _nothing_sent(robot), "acceleration_jump": _nothing_sent(robot),
-            "tolerance": None, "log": None, "files": {}, "stopped": "refused", "signal": None,
+            "tolerance": None, "tool": _planned_tool(gated.motion, gated.trajectory),
+            "log": None, "files": {}, "stopped": "refused", "signal": None,
             "fault": f"refusing to run: {gated.refusal}", "refusal": gated.refusal,
             "hints": list(gated.hints), "violations": gated.report.to_dict()["violations"]}
 

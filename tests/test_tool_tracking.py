@@ -20,6 +20,8 @@ import io
 import json
 import math
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import mujoco
@@ -269,6 +271,32 @@ def test_the_figure_draws_the_measured_deviation_on_its_own_axis(free_run):
         import matplotlib.pyplot as plt
 
         plt.close(fig)
+
+
+# ------------------------------------------------------------------- a real bus
+def test_on_the_emulated_chain_the_shipped_pick_tracks_within_the_default(tmp_path):
+    """The real dynamixel-sdk over a pty to the emulator (first-order shafts, no gravity,
+    lockstep): the measured joints are the servos' Present Position; the shipped pick at
+    the default 10 mm / 5 deg runs to the end, its tool section FK of the log."""
+    from test_dynamixel_cli import WATCHDOG, emulate
+
+    log = tmp_path / "run.npz"
+    with emulate("--clock", "lockstep") as (proc, port):
+        done = subprocess.run([sys.executable, "-m", "trajgen", "run",
+                               str(MOTIONS / "wx250s_tool_pick.toml"), "--backend",
+                               "dynamixel", "--port", port, "--clock", "lockstep", "--json",
+                               "--quiet", "--no-plot", "--log", str(log), *WATCHDOG],
+                              capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    tool = out["tool"]
+    assert tool["tracking"] == {"position_mm": 10.0, "orientation_deg": 5.0}
+    motion = load_motion(MOTIONS / "wx250s_tool_pick.toml")
+    seen = _oracle(motion.robot, TickLog.load(log), pass_gate(motion).trajectory)
+    assert tool["ticks"] == seen["rows"].size > 900
+    assert tool["measured"]["position_mm"] == pytest.approx(seen["mm"].max(), abs=1e-6)
+    assert tool["measured"]["orientation_deg"] == pytest.approx(seen["deg"].max(), abs=1e-6)
+    assert 0.0 < tool["measured"]["position_mm"] <= 10.0
 
 
 # ------------------------------------------------------------------- the editor

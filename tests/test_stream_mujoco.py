@@ -205,8 +205,9 @@ def test_run_json_prints_exactly_the_summary(tmp_path, capsys):
     summary = json.loads(out)
     assert set(summary) == {"ok", "ticks", "late", "skipped", "lateness_us", "drift_ticks",
                             "tracking", "margin", "jerk", "acceleration_jump", "tolerance",
-                            "log", "files", "violations", "stopped", "fault", "signal"}
+                            "tool", "log", "files", "violations", "stopped", "fault", "signal"}
     assert summary["ok"] is True and summary["violations"] == []
+    assert summary["tool"] is None                  # a joint-space motion
     assert summary["files"] == {"log": str(log), "plot": str(tmp_path / "run.png")}
     assert set(summary["lateness_us"]) == {"p50", "p99", "max"}
     assert summary["stopped"] == "done" and summary["fault"] is None

@@ -190,8 +190,9 @@ def test_the_tool_section_is_forward_kinematics_of_the_log(free_run, capsys):
                                            "orientation_deg": seen["deg"][w]}, abs=1e-6)
     # planned: the plan's deviation from the intended path, as check --json reports it
     assert main(["check", str(motion.path), "--json"]) == 0
-    checked = json.loads(capsys.readouterr().out)["tool"]["deviation"]
-    assert tool["planned"] == pytest.approx(checked, rel=1e-9)
+    checked = json.loads(capsys.readouterr().out)["tool"]
+    assert tool["planned"] == pytest.approx(checked["deviation"], rel=1e-9)
+    assert checked["tracking"] == tool["tracking"]
     # and the measured tool is within planned + measured of the intended path
     intended = motion.tool.path.position(seen["t"])
     miss = np.linalg.norm(seen["xyz"] - intended, axis=1) * 1e3

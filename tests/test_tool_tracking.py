@@ -165,6 +165,21 @@ def test_a_held_back_arm_faults_naming_the_time_and_the_distance(tmp_path, capsy
         abs=1e-6)
 
 
+def test_the_fault_names_the_time_on_the_motions_clock(tmp_path, capsys):
+    """The same held-back pick with every keyframe 1 s later faults at the same tick,
+    named 1 s later: the time is the file's keyframe times' clock."""
+    times = []
+    for shift in (0.0, 1.0):
+        path = _pick(tmp_path, block=True, name=f"shift{shift:g}")
+        text = re.sub(r"^time = ([0-9.]+)$", lambda m: f"time = {float(m.group(1)) + shift}",
+                      path.read_text(), flags=re.M)
+        path.write_text(text)
+        code, out, _, _ = _run(path, capsys, "--no-plot")
+        assert code == 1, out["fault"]
+        times.append(float(FAULT_LINE.fullmatch(out["fault"]).group(3)))
+    assert times[1] == pytest.approx(times[0] + 1.0, abs=1e-9)
+
+
 def test_the_same_pick_on_the_free_arm_passes(free_run):
     code, motion, out, log, _ = free_run
     assert code == 0 and out["stopped"] == "done", out["fault"]

@@ -116,7 +116,7 @@ def _tool_line(tool: dict | None) -> str | None:
     m = tool["measured"]
     return out + (f"measured max {m['position_mm']:.3g} mm, {m['orientation_deg']:.3g} deg "
                   f"from the commanded tool (tracking {track['position_mm']:g} mm, "
-                  f"{track['orientation_deg']:g} deg; nearest at t={worst['time']:.3f} s: "
+                  f"{track['orientation_deg']:g} deg; worst tick t={worst['time']:.3f} s: "
                   f"{worst['position_mm']:.3g} mm, {worst['orientation_deg']:.3g} deg)")
 
 

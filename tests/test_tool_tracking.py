@@ -165,6 +165,30 @@ def test_a_held_back_arm_faults_naming_the_time_and_the_distance(tmp_path, capsy
         abs=1e-6)
 
 
+def test_the_stream_stops_at_the_breach_with_the_backends_stop_policy(tmp_path):
+    """The streamer itself, on the MuJoCo arm held back by the block: nothing is sent
+    after the tick that breached, and the stop policy (torque_off here) is applied."""
+    from trajgen.backends.mujoco import MujocoBackend
+    from trajgen.stream import Streamer
+    from trajgen.tool_tracking import ToolTracking
+
+    motion = load_motion(_pick(tmp_path, block=True))
+    gated = pass_gate(motion)
+    robot = motion.robot
+    arm = MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep",
+                        stop_policy="torque_off")
+    tool = ToolTracking(motion.tool, gated.trajectory, robot.rate_hz)
+    with arm:
+        result = Streamer(arm, robot).run(gated.trajectory, gated.report, tool=tool)
+        rows = result.log.rows()
+        assert result.stopped == "fault" and FAULT_LINE.fullmatch(result.fault)
+        assert rows["status"][-1] == FAULT and rows["phase"][-1] == MOTION
+        # the last setpoint the arm got is the one before the breach; its torque is off
+        assert np.allclose(arm.held_setpoint(), rows["commanded"][-2], atol=1e-12)
+        assert (arm.model.actuator_gainprm[arm.map.position_act, 0] == 0.0).all()
+    assert result.tool is tool and tool.summary()["worst"]["position_mm"] > TRACK_MM
+
+
 def test_the_fault_names_the_time_on_the_motions_clock(tmp_path, capsys):
     """The same held-back pick with every keyframe 1 s later faults at the same tick,
     named 1 s later: the time is the file's keyframe times' clock."""

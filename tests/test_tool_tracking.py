@@ -266,7 +266,7 @@ def test_a_refused_tool_motion_reports_its_plan_and_nothing_measured(tmp_path, c
 
 # ------------------------------------------------------------------- the figure
 def test_the_figure_draws_the_measured_deviation_on_its_own_axis(free_run):
-    from trajgen.plot_tool import PLANNED, TRACKED, tool_figure
+    from trajgen.plot_tool import PLANNED, TRACKED, TRACKED_MAX, tool_figure
 
     code, motion, out, log, folder = free_run
     assert (folder / "run-tool.png").stat().st_size > 10_000
@@ -299,6 +299,8 @@ def test_the_figure_draws_the_measured_deviation_on_its_own_axis(free_run):
             assert tracked.get_yscale() == "linear"
             y = lines[(tracked, TRACKED)].get_ydata()
             assert np.allclose(y, oracle, atol=1e-6)          # the checked figures
+            top = lines[(tracked, TRACKED_MAX)]                # its largest one marked
+            assert top.get_marker() == "o" and top.get_ydata()[0] == pytest.approx(y.max())
             low, high = tracked.get_ylim()
             assert low <= 0.0 and high >= max(y.max(), (TRACK_MM, TRACK_DEG)[n])
             # the planned axis keeps its own scale: the measured curve does not squash it

@@ -26,6 +26,8 @@ from trajgen.tool import ToolPlan, rotation_angle_deg
 INTENDED, PLANNED, MEASURED = "intended", "planned (FK of the joint trajectory)", "measured"
 #: the measured tool's deviation from the commanded tool (right axis)
 TRACKED = "measured tool − commanded tool (right axis)"
+#: the marker on its largest value (seen even when a fault ended the run on its first tick)
+TRACKED_MAX = "largest measured (right axis)"
 _COLORS = {INTENDED: "0.55", PLANNED: "tab:blue", MEASURED: "tab:orange"}
 #: headroom above the largest value of the measured deviation's axis
 HEADROOM = 1.1
@@ -67,7 +69,8 @@ def tool_figure(plan: ToolPlan, trajectory: PiecewiseCubic | None = None, *,
     ax3.plot(*dev.positions.T, color=_COLORS[PLANNED], lw=1.2, label=PLANNED)
     tracked = None
     if measured is not None and len(measured[0]):
-        ax3.plot(*measured[1].T, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED)
+        ax3.plot(*measured[1].T, color=_COLORS[MEASURED], lw=1.0, ls="--", label=MEASURED,
+                 marker="o" if len(measured[1]) < 2 else None, ms=4)  # one tick: a point
         tracked = tracked_deviation(plan, trajectory, *measured)
     pts = np.vstack([want, dev.positions, path.positions] +
                     ([measured[1]] if measured is not None and len(measured[1]) else []))
@@ -147,13 +150,18 @@ def tracked_deviation(plan: ToolPlan, trajectory: PiecewiseCubic | None, times: 
 def measured_axis(ax, times: np.ndarray, values: np.ndarray, tracking: float, unit: str):
     """The measured deviation (M,) ``unit`` at ``times`` (M,) s on a y axis of its own
     on the right of ``ax`` (linear, from 0 to HEADROOM x the larger of its largest value
-    and the ``tracking`` tolerance, which it draws): the new axis."""
+    and the ``tracking`` tolerance, which it draws), its largest value marked: the new
+    axis."""
     twin = ax.twinx()
     color = _COLORS[MEASURED]
     twin.plot(times, values, color=color, lw=1.0, ls="--", label=TRACKED)
     twin.axhline(tracking, color=color, ls=":", lw=1.2,
                  label=f"tracking {tracking:g} {unit} (right axis)")
     seen = values[np.isfinite(values)]
+    if seen.size:
+        i = int(np.nanargmax(values))
+        twin.plot([times[i]], [values[i]], color=color, marker="o", ms=5, ls="none",
+                  label=TRACKED_MAX)
     top = max(float(seen.max()) if seen.size else 0.0, tracking)
     twin.set_ylim(0.0, HEADROOM * top)
     twin.set_ylabel(f"measured − commanded tool ({unit})", fontsize=8, color=color)

@@ -280,6 +280,12 @@ def test_the_figure_draws_the_measured_deviation_on_its_own_axis(free_run):
         data.qpos[jmap.qpos] = row
         mujoco.mj_kinematics(model, data)
         mujoco.mju_mat2Quat(quat[n], data.site_xmat[jmap.tool_site])
+    import matplotlib.pyplot as plt
+
+    alone = tool_figure(motion.tool, gated.trajectory)     # the plan without a run
+    alone.canvas.draw()
+    planned_ylim = [ax.get_ylim() for ax in alone.axes if ax.name != "3d"]
+    plt.close(alone)
     fig = tool_figure(motion.tool, gated.trajectory,
                       measured=(seen["t"], seen["xyz"], quat))
     try:
@@ -303,15 +309,13 @@ def test_the_figure_draws_the_measured_deviation_on_its_own_axis(free_run):
             assert top.get_marker() == "o" and top.get_ydata()[0] == pytest.approx(y.max())
             low, high = tracked.get_ylim()
             assert low <= 0.0 and high >= max(y.max(), (TRACK_MM, TRACK_DEG)[n])
-            # the planned axis keeps its own scale: the measured curve does not squash it
-            assert planned.get_ylim()[1] < y.max()
+            # the planned axis keeps its own scale: the measured curve does not change it
+            assert planned.get_ylim() == pytest.approx(planned_ylim[n])
             # no legend over either axis's plotting area
             for box in legend_boxes:
                 for ax in (planned, tracked):
                     assert not box.overlaps(ax.get_window_extent(renderer))
     finally:
-        import matplotlib.pyplot as plt
-
         plt.close(fig)
 
 

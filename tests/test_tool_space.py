@@ -446,8 +446,8 @@ def test_the_run_on_mujoco_keeps_the_tool_within_deviation_plus_tracking(name):
     arm = MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep")
     ticks = []
 
-    def recording_write(positions, velocities=None):
-        result = write(positions, velocities)
+    def recording_write(positions, *args):      # velocities (and a feed-forward offset)
+        result = write(positions, *args)
         jids = [arm.model.joint(n).id for n in robot.mjcf_joint_names]
         tip = arm.tool_position()
         lever = np.linalg.norm(tip - arm.data.xanchor[jids], axis=1)   # (J,) m

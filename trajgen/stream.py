@@ -69,7 +69,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -83,6 +83,9 @@ from trajgen.robot import Robot, check_goal_time, check_tolerance
 from trajgen.signals import Interrupted, note_signal
 from trajgen.splines import hermite
 from trajgen.timing import plan_times, rest_to_rest_duration, stretch
+
+if TYPE_CHECKING:                       # a tool-space motion's per-tick check
+    from trajgen.tool_tracking import ToolTracking
 
 #: the acceleration guard's margins: relative to max_acceleration / rate^2, and in rad
 ACCELERATION_MARGIN = 1e-9
@@ -136,7 +139,7 @@ class StreamResult:
     acceleration_jump: dict | None = None
     #: a tool-space motion's :class:`~trajgen.tool_tracking.ToolTracking` (its figures
     #: per tick of the motion), or None
-    tool: object | None = None
+    tool: "ToolTracking | None" = None
 
     def add_fault(self, reason: str) -> None:
         """Make the run a fault with ``reason`` (after any fault already named); a signal
@@ -554,7 +557,8 @@ class Streamer:
 
     # -- the run ------------------------------------------------------------------------
     def run(self, traj: PiecewiseCubic, report: CheckReport | None,
-            log_path: str | Path | None = None, tool=None) -> StreamResult:
+            log_path: str | Path | None = None,
+            tool: "ToolTracking | None" = None) -> StreamResult:
         """Stream ``traj`` once; ``report`` is its exact check (from rest), which must
         have no hard violation.  tool: a tool-space motion's
         :class:`~trajgen.tool_tracking.ToolTracking`, given the motion's setpoints before
@@ -704,7 +708,7 @@ class Streamer:
         return int(np.argmax(over))
 
     def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle,
-                tool=None) -> StreamResult:
+                tool: "ToolTracking | None" = None) -> StreamResult:
         backend = self.backend
         read, write = backend.read, backend.write
         n = len(q)

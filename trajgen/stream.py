@@ -45,7 +45,11 @@ Safety guards, whatever the trajectory says:
   of a move-to-start and of the motion the streamer holds it (log phase SETTLE) until every joint is within its goal tolerance
   of it, for at most ``goal_time`` s.  A move-to-start that does not arrive never starts
   the motion.  Any breach is a fault naming the joint, the time, the error and the
-  tolerance, and the backend's stop policy is applied.
+  tolerance, and the backend's stop policy is applied;
+* a tool-space motion's tool (``tool``, a :class:`~trajgen.tool_tracking.ToolTracking`):
+  on every tick of the motion, after the joints' path tolerance, the measured tool
+  against the commanded tool within the motion's tracking tolerance; a breach is a
+  fault in the same way, naming the time, the mm and the deg.
 
 The result reports what was sent (:meth:`StreamResult.summary`): per joint the largest
 |jerk| and the largest acceleration jump, exact from the trajectory pieces over the span
@@ -65,7 +69,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -84,6 +88,9 @@ from trajgen.timing import plan_times, rest_to_rest_duration, stretch
 #: more than a step from the one the servo holds (a bus holding its sagged present pose):
 #: the time the arm has to rise onto the plan before the motion starts
 FEEDFORWARD_LIFT_S = 0.3
+if TYPE_CHECKING:                       # a tool-space motion's per-tick check
+    from trajgen.tool_tracking import ToolTracking
+
 #: the acceleration guard's margins: relative to max_acceleration / rate^2, and in rad
 ACCELERATION_MARGIN = 1e-9
 ACCELERATION_ROUNDING = 1e-12
@@ -139,6 +146,9 @@ class StreamResult:
     acceleration_jump: dict | None = None
     #: the feed-forward of the run (:func:`feedforward_summary`), None when it was off
     feedforward: dict | None = None
+    #: a tool-space motion's :class:`~trajgen.tool_tracking.ToolTracking` (its figures
+    #: per tick of the motion), or None
+    tool: "ToolTracking | None" = None
 
     def add_fault(self, reason: str) -> None:
         """Make the run a fault with ``reason`` (after any fault already named); a signal
@@ -213,6 +223,7 @@ class StreamResult:
                     "joints": {name: {"path": float(self.path_tolerance[j]),
                                       "goal": float(self.goal_tolerance[j])}
                                for j, name in enumerate(self.log.joint_names)}},
+                "tool": None if self.tool is None else self.tool.summary(),
                 "log": None if self.log_path is None else str(self.log_path),
                 "stopped": self.stopped, "fault": self.fault,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name}
@@ -574,9 +585,12 @@ class Streamer:
 
     # -- the run ------------------------------------------------------------------------
     def run(self, traj: PiecewiseCubic, report: CheckReport | None,
-            log_path: str | Path | None = None) -> StreamResult:
+            log_path: str | Path | None = None,
+            tool: "ToolTracking | None" = None) -> StreamResult:
         """Stream ``traj`` once; ``report`` is its exact check (from rest), which must
-        have no hard violation.
+        have no hard violation.  tool: a tool-space motion's
+        :class:`~trajgen.tool_tracking.ToolTracking`, given the motion's setpoints before
+        the first write and every motion tick's measured joints (None: no tool check).
 
         Raises CheckFailed (hard violations) or InputError (joint mismatch) before anything
         is sent; every other ending is a :class:`StreamResult`.
@@ -595,6 +609,8 @@ class Streamer:
         q, v = _sample(traj, t_motion)
         ff = self.feedforward
         a = _accelerate(traj, t_motion) if ff is not None else None
+        if tool is not None:
+            tool.prepare(q)
 
         state = self.backend.read()
         measured = np.asarray(state.positions, dtype=float)
@@ -699,9 +715,10 @@ class Streamer:
                 self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
                               f"ticks at {rate:g} Hz ({self.clock} clock), holding each "
                               f"goal up to {self.goal_time:g} s")
-            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle, offset)
+            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle, offset, tool)
         if offset is not None:
             result.feedforward = ff_summary
+        result.tool = tool
         result.jerk, result.acceleration_jump = sent_jerk(self._reached(log, *spans),
                                                           self.joint_names)
         return result
@@ -745,7 +762,8 @@ class Streamer:
         return int(np.argmax(over))
 
     def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle,
-                offset: np.ndarray | None = None) -> StreamResult:
+                offset: np.ndarray | None = None,
+                tool: "ToolTracking | None" = None) -> StreamResult:
         backend = self.backend
         read, write = backend.read, backend.write
         n = len(q)
@@ -873,6 +891,13 @@ class Streamer:
                         at = (k - m0 if ph == MOTION else k) * period
                         fault = (f"path tolerance: {self.joint_names[j]} {err[j]:.3f} rad off "
                                  f"at t={at:.2f} s{during} (tolerance {path_tol[j]:g} rad)")
+                        log.n = k + 1
+                        break
+                if ph == MOTION and tool is not None:
+                    breach = tool.check(k - m0, measured[k])
+                    if breach is not None:
+                        status[k] = FAULT
+                        stopped, fault = "fault", breach
                         log.n = k + 1
                         break
                 if k - last > max_gap_ticks:

@@ -1,33 +1,21 @@
 """Live motion: a trajectory that changes while it streams (issue 11).
 
-The pieces:
+The planners are :mod:`trajgen.online` (Ruckig, issue 21); their public names stay
+importable from here (:class:`State`, :func:`plan_to_goal`, :func:`plan_to_goal_jerk`,
+:func:`plan_to_velocity`, :func:`plan_stop`, :func:`plan_jerk_brake`,
+:func:`least_time`, :class:`Refused`).  This module is the switching trajectory:
 
-* :func:`plan_to_goal`: the state-to-goal planner.  From a commanded state (position,
-  velocity; the acceleration may jump, as the double integrator's does) to a goal at rest,
-  each joint follows the time-optimal profile of the double integrator under its
-  ``max_velocity`` and ``max_acceleration`` (acceleration +-amax or 0): change speed to a
-  cruise velocity, cruise, brake to rest.  The slowest joint sets the duration T; every
-  other joint is stretched to T by lowering its cruise velocity, which keeps |a| = amax
-  on its ramps (for a fixed T the distance a joint covers grows monotonically with its
-  cruise velocity, and the reachable range only widens as T grows, so every T at or above
-  a joint's least time has exactly one such profile: no blocked intervals).  A start
-  moving toward the goal too fast to stop brakes past it and comes back; a start above
-  max_velocity first brakes to it.  Every piece has constant acceleration, so the plan is
-  a :class:`~trajgen.piecewise.PiecewiseCubic` with a zero cubic term: exact.
-* :func:`plan_stop`: brake along the current direction of motion, every joint decelerating
-  in proportion so that all stop together (a straight line in joint space).
 * :class:`LiveTrajectory`: the stitched timeline the streamer samples once per tick,
   changed between ticks from any thread by ``move_to``, ``replace``, ``append``,
-  ``follow`` and ``stop``.  Every change is planned from the commanded state at its switch
-  tick and proven by the exact checker (:func:`trajgen.check.check_trajectory`: joint
-  limits, velocity, acceleration) before it takes effect; a change that cannot be proven
-  raises :class:`Refused` and the stream goes on bit-for-bit as before.
-
-* Jerk limits: on a robot whose joints all give ``max_jerk`` every change is planned
-  from the full state at its switch tick, acceleration included, and is jerk-limited and
-  C2 (:func:`plan_to_goal_jerk`, :func:`plan_jerk_brake`, the jerk-limited timing of
+  ``follow``, ``jog`` and ``stop``.  Every change is planned from the commanded state at
+  its switch tick and proven by the exact checker (:func:`trajgen.check.check_trajectory`:
+  joint limits, velocity, acceleration) before it takes effect; a change that cannot be
+  proven raises :class:`Refused` and the stream goes on bit-for-bit as before.
+* Jerk limits: on a robot whose joints give ``max_jerk`` (``Robot.planning_jerk``) every
+  change is planned from the full state at its switch tick, acceleration included, and is
+  jerk-limited and C2 (Ruckig's third-order plans; the jerk-limited timing of
   :mod:`trajgen.timing` for keyframes), proven with the jerk limits and no acceleration
-  jump; elsewhere the acceleration-only plans above.
+  jump; elsewhere Ruckig's second-order plans (the acceleration may jump).
 
 Units: rad, rad/s, rad/s^2 (rad/s^3 for jerk); arrays are (J,) in robot joint order.
 """
@@ -45,13 +33,20 @@ from numpy.typing import ArrayLike
 
 from trajgen.check import check_trajectory, reached_maxima
 from trajgen.errors import InputError, TrajgenError
+from trajgen.online import (BRAKE_THEN_MOVE, Refused, State, end_state, joined, least_time, plan_brake,
+                            plan_jerk_brake, plan_jog, plan_stop, plan_to_goal,
+                            plan_to_goal_jerk, plan_to_velocity, position_breach)
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.planning_process import PlanningProcess, Unavailable
 from trajgen.robot import Robot
-import trajgen.scurve as scurve
 from trajgen.splines import hermite
-from trajgen.timing import per_joint_limit, plan_jerk_limited_from, rest_to_rest_duration
+from trajgen.timing import plan_jerk_limited_from, rest_to_rest_duration
 from trajgen.validate import describe, real_array, real_number
+
+__all__ = ["DEFAULT_FOLLOW_DELAY_S", "DEFAULT_FOLLOW_GAP_S", "DEFAULT_LOOKAHEAD_S",
+           "LiveTrajectory", "Refused", "State", "Switch", "least_time", "plan_brake",
+           "plan_jerk_brake", "plan_stop", "plan_to_goal", "plan_to_goal_jerk",
+           "plan_to_velocity"]
 
 #: Default look-ahead (s) between a change's arrival and its switch tick.  Measured here
 #: (benchmarks/bench_live.py, wx250s, a 2-CPU machine shared with other jobs): planning
@@ -64,19 +59,20 @@ from trajgen.validate import describe, real_array, real_number
 DEFAULT_LOOKAHEAD_S = 0.02
 #: The longest look-ahead a session accepts (s).
 MAX_LOOKAHEAD_S = 10.0
-#: Default follow delay (s): a followed target is reached this long after it was sent,
-#: so the setpoints run through the recent targets; three frames of a 30 Hz stream.
-DEFAULT_FOLLOW_DELAY_S = 0.1
+#: Default follow delay (s): None, chosen from the jitter measured (see
+#: :meth:`LiveTrajectory._choose_delay`: the look-ahead, plus the latest arrival after the
+#: earliest over the last FOLLOW_WINDOW targets, plus two ticks; 32 ms for a stream with
+#: 0-10 ms of jitter at 500 Hz and the default look-ahead).  A number fixes it.
+DEFAULT_FOLLOW_DELAY_S = None
+#: Follow: the targets over which the jitter and the stamps' offset are measured.
+FOLLOW_WINDOW = 64
+#: Follow: targets before the measured jitter is used, and the jitter assumed until then (s).
+FOLLOW_WARMUP = 8
+FOLLOW_JITTER_GUESS_S = 0.01
 #: Default follow gap (s): when no target has come for this long the arm brakes to rest.
 DEFAULT_FOLLOW_GAP_S = 0.15
-#: Times (s) closer than this in one plan are one knot.
-_KNOT_MERGE_S = 1e-9
 #: How often a change that missed its switch tick is replanned before it is refused.
 _MAX_REPLANS = 8
-#: Follow: tries of a later arrival (each h times _FOLLOW_GROWTH) before braking to the
-#: target at rest.
-_FOLLOW_TRIES = 14
-_FOLLOW_GROWTH = 1.25
 #: Continuity at a switch: |position jump| and |velocity jump| allowed, rad and rad/s
 #: (relative to 1 + |value|): rounding only, the new plan starts at the state itself.
 SWITCH_TOLERANCE = 1e-9
@@ -87,6 +83,11 @@ PLANNER = "planner"
 _PLANNED_HERE = frozenset({"_brake_plan"})
 
 
+def check_follow_delay(value, key: str = "follow_delay_s") -> float:
+    """A follow delay ``value`` s, finite in [0, 10], else InputError naming ``key``."""
+    return real_number(value, key, low=0.0, high=10.0, expected="seconds in [0, 10]")
+
+
 def check_lookahead(value, key: str = "lookahead_s") -> float:
     """The look-ahead ``value`` s, finite in [0, MAX_LOOKAHEAD_S], else InputError naming
     ``key`` (``--lookahead`` on the command line, checked before any port opens)."""
@@ -94,17 +95,40 @@ def check_lookahead(value, key: str = "lookahead_s") -> float:
                        expected=f"seconds in [0, {MAX_LOOKAHEAD_S:g}]")
 
 
+def _blend(state: State, h: float, q1, v1, a1, joint_names=None) -> PiecewiseCubic:
+    """From ``state`` (position, velocity, acceleration (J,)) to (q1, v1, a1) (J,) in h s:
+    three cubics of h / 3 s, each of constant jerk (the one solution of the 3x3 linear
+    system of the end state in the three jerks), continuous in acceleration."""
+    tau = h / 3.0
+    p0, v0, a0 = (np.asarray(x, dtype=float) for x in (state.position, state.velocity,
+                                                       state.acceleration))
+    M = np.array([[19.0 / 6.0 * tau ** 3, 7.0 / 6.0 * tau ** 3, tau ** 3 / 6.0],
+                  [2.5 * tau ** 2, 1.5 * tau ** 2, 0.5 * tau ** 2],
+                  [tau, tau, tau]])
+    rhs = np.vstack([q1 - p0 - 3.0 * tau * v0 - 4.5 * tau ** 2 * a0,
+                     v1 - v0 - 3.0 * tau * a0, a1 - a0])            # (3, J)
+    jerks = np.linalg.solve(M, rhs)                                  # (3, J)
+    c = np.zeros((3, 4, p0.size))
+    p, v, a = p0, v0, a0
+    for i in range(3):
+        c[i, 0], c[i, 1], c[i, 2], c[i, 3] = p, v, 0.5 * a, jerks[i] / 6.0
+        jk = jerks[i]
+        p, v, a = (p + tau * (v + tau * (0.5 * a + tau * jk / 6.0)),
+                   v + tau * (a + 0.5 * tau * jk), a + tau * jk)
+    return PiecewiseCubic(np.array([0.0, tau, 2.0 * tau, h]), c, joint_names=joint_names,
+                          kind="follow")
+
+
+def _cut(traj: PiecewiseCubic, t: float) -> PiecewiseCubic:
+    """``traj`` from its start to local time t (0 < t <= its duration): the segments
+    before t, the one t falls in ended there."""
+    n = max(1, int(np.searchsorted(traj.times, traj.t0 + t, side="left")))
+    times = np.concatenate([traj.times[:n], [traj.t0 + t]])
+    return PiecewiseCubic(times, traj.coeffs[:n], joint_names=traj.joint_names,
+                          kind=traj.kind)
+
+
 # ---------------------------------------------------------------------------- results
-@dataclass(frozen=True)
-class State:
-    """One tick's commanded state: ``position`` (J,) rad, ``velocity`` (J,) rad/s,
-    ``acceleration`` (J,) rad/s^2."""
-
-    position: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-
-
 @dataclass(frozen=True)
 class Switch:
     """The reply to an accepted change.
@@ -125,450 +149,6 @@ class Switch:
         return {"kind": self.kind, "tick": self.tick, "delayed": self.delayed,
                 "note": self.note,
                 "duration": self.duration if math.isfinite(self.duration) else None}
-
-
-class Refused(TrajgenError):
-    """A change that cannot be proven within the limits: ``reason`` is one line.  The
-    running motion goes on untouched."""
-
-    exit_code = 1
-
-    def __init__(self, reason: str, *, kind: str = ""):
-        self.reason = " ".join(str(reason).split())
-        self.kind = kind
-        super().__init__(self.reason)
-
-
-# ---------------------------------------------------------------------------- planner
-def _profile(d: float, v0: float, vmax: float, amax: float, T: float | None):
-    """One joint's constant-acceleration pieces from velocity v0 over displacement d to
-    rest: a list of (duration s, acceleration rad/s^2).  T None: the least time; else the
-    profile lasting exactly T (T at least the least time).  Returns (pieces, least time)."""
-    if d < 0.0 or (d == 0.0 and v0 < 0.0):
-        pieces, tmin = _profile(-d, -v0, vmax, amax, T)
-        return [(h, -a) for h, a in pieces], tmin
-    a = amax
-    tmin = _least(d, v0, vmax, a)
-    if T is None:
-        T = tmin
-    T = max(T, tmin)
-    vc = _cruise(d, v0, vmax, a, T)
-    t1 = abs(vc - v0) / a
-    t3 = abs(vc) / a
-    tc = max(0.0, T - t1 - t3)
-    pieces = [(t1, math.copysign(a, vc - v0)), (tc, 0.0), (t3, -math.copysign(a, vc))]
-    return [(h, acc) for h, acc in pieces if h > 0.0], tmin
-
-
-def _least(d: float, v0: float, vmax: float, a: float) -> float:
-    """One joint's least time (s) from velocity v0 over displacement d to rest."""
-    if d < 0.0 or (d == 0.0 and v0 < 0.0):
-        d, v0 = -d, -v0
-    if v0 < 0.0:                                      # moving away: brake, then come back
-        return -v0 / a + _rest_to_rest_time(d + v0 * v0 / (2.0 * a), vmax, a)
-    d0 = v0 * v0 / (2.0 * a)                          # distance to brake from v0 >= 0
-    if d < d0:                                        # must brake past it and come back
-        return v0 / a + _rest_to_rest_time(d0 - d, vmax, a)
-    if v0 > vmax:                                     # brake to vmax first
-        return (v0 - vmax) / a + vmax / a + (d - d0) / vmax
-    vp = math.sqrt(a * d + 0.5 * v0 * v0)             # the peak of accelerate-brake
-    if vp <= vmax:
-        return (2.0 * vp - v0) / a
-    return (vmax - v0) / a + vmax / a + (d - (2 * vmax * vmax - v0 * v0) / (2.0 * a)) / vmax
-
-
-def _rest_to_rest_time(d: float, vmax: float, a: float) -> float:
-    d = abs(d)
-    if d <= vmax * vmax / a:
-        return 2.0 * math.sqrt(d / a)
-    return d / vmax + vmax / a
-
-
-def _cruise(d: float, v0: float, vmax: float, a: float, T: float) -> float:
-    """The cruise velocity of the profile (v0 -> vc at +-a, cruise, vc -> 0 at +-a) that
-    covers d in exactly T; the distance is monotone in vc (its derivative is the cruise
-    time), so the one solution is picked per branch."""
-    if v0 < 0.0:
-        # Same algebra mirrored: solve with w0 = -v0 >= 0 toward -d.
-        return -_cruise(-d, -v0, vmax, a, T)
-    d0 = v0 * v0 / (2.0 * a)
-    tp = T - v0 / a                                   # >= 0: T covers braking from v0
-    if d >= d0:
-        low = min(v0, vmax)
-        if d <= d0 + low * tp:                        # 0 <= vc <= v0: linear in vc
-            return (d - d0) / tp if tp > 0.0 else 0.0
-        # vc > v0: vc^2 / a - vc (T + v0 / a) + (d + v0^2 / 2a) = 0, the smaller root.
-        b = T + v0 / a
-        disc = max(0.0, b * b - 4.0 * (d + d0) / a)
-        return min(vmax, 0.5 * a * (b - math.sqrt(disc)))
-    # vc < 0: vc^2 / a + vc tp + (d0 - d) = 0, the root nearer zero.
-    disc = max(0.0, tp * tp - 4.0 * (d0 - d) / a)
-    return max(-vmax, 0.5 * a * (-tp + math.sqrt(disc)))
-
-
-def _merged_knots(switches, T, merge) -> np.ndarray:
-    """Knots 0, the sorted switch times inside (0, T) more than ``merge`` s from the
-    knot before them and from T, and T."""
-    knots = [0.0]
-    for t in np.sort(switches).tolist():
-        if t - knots[-1] > merge and T - t > merge:
-            knots.append(t)
-    knots.append(T)
-    return np.array(knots)
-
-
-def _pieces_to_cubic(p0, v0, profiles, T, joint_names=None, kind="plan_to_goal"):
-    """Merge per-joint constant-acceleration profiles [(h, a), ...] (at most 3 pieces
-    each) into one PiecewiseCubic over [0, T] with shared knots (the union of every
-    joint's switch times); positions and velocities at each knot come from each joint's
-    own profile, the acceleration of a knot interval from its midpoint."""
-    J = len(profiles)
-    n = max(1, max(len(pr) for pr in profiles))
-    h = np.zeros((J, n))
-    acc = np.zeros((J, n))
-    for j, pr in enumerate(profiles):
-        for i, (hh, aa) in enumerate(pr):
-            h[j, i], acc[j, i] = hh, aa
-    ends = np.cumsum(h, axis=1)                                 # (J, n)
-    starts = ends - h
-    # Position and velocity at each piece's start, per joint.
-    v_start = v0[:, None] + np.concatenate([np.zeros((J, 1)),
-                                            np.cumsum(acc * h, axis=1)[:, :-1]], axis=1)
-    dp = v_start * h + 0.5 * acc * h * h
-    p_start = p0[:, None] + np.concatenate([np.zeros((J, 1)),
-                                            np.cumsum(dp, axis=1)[:, :-1]], axis=1)
-    t = _merged_knots(ends[(ends > 0.0) & (ends < T)], T, _KNOT_MERGE_S)
-    mids = 0.5 * (t[:-1] + t[1:])
-
-    def piece(times):                                           # (K, J) piece index
-        return np.minimum((times[:, None, None] >= ends[None]).sum(-1), n - 1)
-
-    rows = np.arange(J)[None, :]
-    i_at, i_mid = piece(t[:-1]), piece(mids)
-    s = np.clip(t[:-1][:, None] - starts[rows, i_at], 0.0, None)
-    a_at = acc[rows, i_at]
-    inside = t[:-1][:, None] < ends[rows, i_at]                 # past the end: at rest
-    pe = p_start[:, -1] + v_start[:, -1] * h[:, -1] + 0.5 * acc[:, -1] * h[:, -1] ** 2
-    pos = np.where(inside, p_start[rows, i_at] + v_start[rows, i_at] * s
-                   + 0.5 * a_at * s * s, pe[None])
-    vel = np.where(inside, v_start[rows, i_at] + a_at * s, 0.0)
-    a_mid = np.where(mids[:, None] < ends[rows, i_mid], acc[rows, i_mid], 0.0)
-    c = np.zeros((t.size - 1, 4, J))
-    c[:, 0], c[:, 1], c[:, 2] = pos, vel, 0.5 * a_mid
-    return PiecewiseCubic._checked(t, c, joint_names=joint_names, kind=kind)
-
-
-def least_time(state, goal: ArrayLike, max_velocity: ArrayLike,
-               max_acceleration: ArrayLike) -> float:
-    """The least duration (s) of a move from ``state`` to ``goal`` at rest within the
-    limits: the slowest joint's time-optimal profile (the duration of
-    :func:`plan_to_goal`)."""
-    _, _, d, v0, vmax, amax = _goal_arguments(state, goal, max_velocity, max_acceleration)
-    return max(_least(float(d[j]), float(v0[j]), float(vmax[j]), float(amax[j]))
-               for j in range(v0.size))
-
-
-def _goal_arguments(state, goal, max_velocity, max_acceleration):
-    """Validated (goal, p0, goal - p0, v0, vmax, amax), each (J,)."""
-    g = real_array(goal, "goal").reshape(-1)
-    J = g.size
-    p0, v0 = _state_arrays(state, J)
-    vmax = per_joint_limit(max_velocity, J, "max_velocity", "rad/s")
-    amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
-    return g, p0, g - p0, v0, vmax, amax
-
-
-def _state_arrays(state, J):
-    if isinstance(state, State):
-        p, v = state.position, state.velocity
-    else:
-        p, v = state, np.zeros(J)
-    p = real_array(p, "state.position").reshape(-1)
-    v = real_array(v, "state.velocity").reshape(-1)
-    for key, a in (("state.position", p), ("state.velocity", v)):
-        if a.size != J:
-            raise InputError("wrong number of joints", key=key, value=a.size,
-                             expected=f"{J} values")
-    return p, v
-
-
-def plan_to_goal(state, goal: ArrayLike, max_velocity: ArrayLike,
-                 max_acceleration: ArrayLike, lower: ArrayLike | None = None,
-                 upper: ArrayLike | None = None, *, duration: float | None = None,
-                 joint_names=None) -> PiecewiseCubic:
-    """The synchronised, time-optimal move from a commanded state to a goal at rest.
-
-    state: a :class:`State` (its acceleration is not used: the double integrator's
-    acceleration may jump) or a (J,) position at rest.  goal (J,) rad.  max_velocity
-    (rad/s), max_acceleration (rad/s^2): scalar or (J,), positive.  duration: s, at least
-    the least time (else InputError); None: the least time.  lower, upper: joint limits;
-    a plan that would leave them (a fast start braking past a limit) is :class:`Refused`.
-    Returns a PiecewiseCubic from t = 0 (the state) to its duration (at the goal, at
-    rest); every piece has constant acceleration.  See the module docstring.
-    """
-    g, p0, d, v0, vmax, amax = _goal_arguments(state, goal, max_velocity,
-                                               max_acceleration)
-    J = g.size
-    tmins = [_least(float(d[j]), float(v0[j]), float(vmax[j]), float(amax[j]))
-             for j in range(J)]
-    T = max(tmins)
-    if duration is not None:
-        dur = real_number(duration, "duration", low=0.0, high=1e6,
-                          expected="seconds, finite and >= 0")
-        if dur < T * (1.0 - 1e-12):
-            raise InputError("too short for the limits", key="duration", value=dur,
-                             expected=f">= {T:.6g} s (the least time from this state)")
-        T = max(T, dur)
-    if T <= 0.0:                                     # at the goal, at rest
-        T = 1e-6
-    profiles = [_profile(float(d[j]), float(v0[j]), float(vmax[j]), float(amax[j]), T)[0]
-                for j in range(J)]
-    traj = _pieces_to_cubic(p0, v0, profiles, T, joint_names)
-    if lower is not None or upper is not None:
-        bad = _position_breach(traj, lower, upper)
-        if bad:
-            raise Refused(bad, kind="move_to")
-    return traj
-
-
-def _position_breach(traj, lower, upper) -> str:
-    report = check_trajectory(traj, lower, upper, brackets=False)
-    pos = [v for v in report.violations if v.kind == "position"]
-    if not pos:
-        return ""
-    v = max(pos, key=lambda v: v.excess)
-    return (f"joint {v.joint} would reach {v.value:.6g} rad at t = {v.time:.4g} s, past its "
-            f"limit {v.bound:.6g}")
-
-
-def plan_stop(state, max_velocity: ArrayLike, max_acceleration: ArrayLike, *,
-              joint_names=None) -> PiecewiseCubic:
-    """Brake along the current direction of motion: a(t) = -v0 / T with
-    T = max_j |v0_j| / amax_j, so every joint decelerates in proportion, within its
-    max_acceleration, and all stop together at p0 + v0 T / 2 (a straight line in joint
-    space, one quadratic piece).  state: a :class:`State`; at rest: a tiny hold."""
-    if not isinstance(state, State):
-        raise InputError("expected a State", key="state", value=describe(state),
-                         expected="a trajgen.live.State")
-    J = np.asarray(state.position).size
-    p0, v0 = _state_arrays(state, J)
-    amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
-    T = float(np.max(np.abs(v0) / amax))
-    if T <= 0.0:
-        c = np.zeros((1, 4, J))
-        c[0, 0] = p0
-        return PiecewiseCubic([0.0, 1e-6], c, joint_names=joint_names, kind="stop")
-    c = np.zeros((1, 4, J))
-    c[0, 0], c[0, 1], c[0, 2] = p0, v0, -0.5 * v0 / T
-    return PiecewiseCubic([0.0, T], c, joint_names=joint_names, kind="stop")
-
-
-def plan_brake(state, max_acceleration: ArrayLike, *, joint_names=None) -> PiecewiseCubic:
-    """Each joint brakes at its own max_acceleration (shortest braking distance, not a
-    straight line): the fallback of a stop whose straight line would leave a joint limit.
-    A plan proven within the limits can always brake this way without leaving them."""
-    J = np.asarray(state.position).size
-    p0, v0 = _state_arrays(state, J)
-    amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
-    profiles = [[(abs(float(v0[j])) / amax[j], -math.copysign(amax[j], v0[j]))]
-                if v0[j] != 0.0 else [] for j in range(J)]
-    T = max([h for pr in profiles for h, _ in pr] + [1e-6])
-    return _pieces_to_cubic(p0, v0, profiles, T, joint_names, kind="stop")
-
-
-# ---------------------------------------------------------------------------- jerk-limited
-def _ramp_pieces(a0: float, jmax: float) -> list:
-    """[(duration, jerk)]: the acceleration a0 ramped to zero at jmax."""
-    return [(abs(a0) / jmax, -math.copysign(jmax, a0))] if a0 != 0.0 else []
-
-
-def _brake_pieces(v0: float, a0: float, amax: float, jmax: float) -> list:
-    """[(duration, jerk)] of one joint from (v0, a0) to rest at zero acceleration: the
-    velocity brought to zero as fast as |a| <= amax, |jerk| <= jmax allow where the
-    acceleration can be brought back to zero in time (jerk to the peak deceleration
-    ap = sqrt(a0^2 / 2 + jmax v0), clipped at amax with a plateau, then back to zero);
-    where it cannot (decelerating so hard that the velocity crosses zero before the
-    acceleration is back at zero), the acceleration is ramped to zero first and the small
-    reverse velocity braked by a pulse."""
-    s = math.copysign(1.0, v0) if v0 != 0.0 else (-math.copysign(1.0, a0) if a0 else 0.0)
-    if s == 0.0:
-        return []
-    V, A = s * v0, s * a0                            # moving forward (or at rest), A any
-    if A >= 0.0 or V >= A * A / (2.0 * jmax):
-        ap = math.sqrt(0.5 * A * A + jmax * V)
-        if ap <= amax:
-            pieces = [((A + ap) / jmax, -jmax), (ap / jmax, jmax)]
-        else:
-            plateau = (V + (A * A - 2.0 * amax * amax) / (2.0 * jmax)) / amax
-            pieces = [((A + amax) / jmax, -jmax), (max(plateau, 0.0), 0.0),
-                      (amax / jmax, jmax)]
-    else:
-        back = A * A / (2.0 * jmax) - V              # the reverse speed after the ramp
-        tj, ta, _ = scurve._pulse_shape(back, amax, jmax)
-        pieces = [(-A / jmax, jmax), (float(tj), jmax), (float(ta), 0.0), (float(tj), -jmax)]
-    return [(h, s * jk) for h, jk in pieces if h > 0.0]
-
-
-def _jerk_pieces_to_cubic(p0, v0, a0, profiles, T, joint_names=None, kind="stop"):
-    """Per-joint pieces of constant jerk [(duration, jerk), ...] from (p0, v0, a0) (J,),
-    each joint coasting at zero acceleration after its last piece (its velocity is then
-    what the pieces left: zero for a brake), as one PiecewiseCubic over [0, T] whose
-    knots are the union of every joint's switch times."""
-    J = len(profiles)
-    ends = [np.cumsum([h for h, _ in pr]) if pr else np.zeros(0) for pr in profiles]
-    # merged only when a few ulps apart (as scurve.to_cubic): a merged piece of jerk j
-    # costs an acceleration jump of j times its length at the next knot, which a fixed
-    # merge distance makes visible once j is large (1e-12 s at 1e4 rad/s^3: 1e-8 rad/s^2)
-    t = _merged_knots(np.concatenate([e for e in ends] + [np.zeros(0)]), T,
-                      8.0 * float(np.spacing(max(float(T), 1.0))))
-    mids = 0.5 * (t[:-1] + t[1:])
-    c = np.zeros((t.size - 1, 4, J))
-    for j, pr in enumerate(profiles):
-        # state at each piece start of this joint, integrated exactly piece by piece
-        states = [(float(p0[j]), float(v0[j]), float(a0[j]))]
-        for h, jk in pr:
-            p, v, a = states[-1]
-            states.append((p + h * (v + h * (0.5 * a + h * jk / 6.0)),
-                           v + h * (a + 0.5 * h * jk), a + h * jk))
-        last = len(pr)
-        p, v, _ = states[-1]
-        states[-1] = (p, v, 0.0)                       # coasting: no acceleration
-        starts = np.concatenate([[0.0], ends[j]]) if pr else np.zeros(1)
-        jerks = np.array([jk for _, jk in pr] + [0.0])
-        at = np.clip(np.searchsorted(starts, t[:-1], side="right") - 1, 0, last)
-        mid = np.clip(np.searchsorted(starts, mids, side="right") - 1, 0, last)
-        for k in range(t.size - 1):
-            i = int(at[k])
-            p, v, a = states[i]
-            jk = float(jerks[i])
-            dt = t[k] - starts[i]
-            # the exact state at the knot, then the jerk of the piece it starts
-            c[k, 0, j] = p + dt * (v + dt * (0.5 * a + dt * jk / 6.0))
-            c[k, 1, j] = v + dt * (a + 0.5 * dt * jk)
-            c[k, 2, j] = 0.5 * (a + dt * jk)
-            c[k, 3, j] = jerks[int(mid[k])] / 6.0
-    return PiecewiseCubic._checked(t, c, joint_names=joint_names, kind=kind)
-
-
-def _joined(parts, joint_names, kind):
-    """PiecewiseCubics, each starting at local time 0, played one after the other."""
-    times, coeffs, t0 = [0.0], [], 0.0
-    for tr in parts:
-        for end, c in zip((tr.times[1:] - tr.times[0] + t0).tolist(), tr.coeffs):
-            if end > times[-1]:             # a piece below one ulp of t0 vanishes
-                times.append(end)
-                coeffs.append(c)
-        t0 += tr.duration
-    return PiecewiseCubic(np.array(times), np.array(coeffs), joint_names=joint_names,
-                          kind=kind)
-
-
-def plan_jerk_brake(state, max_acceleration: ArrayLike, max_jerk: ArrayLike, *,
-                    joint_names=None) -> PiecewiseCubic:
-    """Each joint brakes from the state (position, velocity, acceleration) to rest at
-    zero acceleration as fast as its max_acceleration and max_jerk allow
-    (:func:`_brake_pieces`); the ones that stop first wait there.  The jerk-limited stop."""
-    if not isinstance(state, State):
-        raise InputError("expected a State", key="state", value=describe(state),
-                         expected="a trajgen.live.State")
-    J = np.asarray(state.position).size
-    p0, v0 = _state_arrays(state, J)
-    a0 = real_array(state.acceleration, "state.acceleration").reshape(-1)
-    amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
-    jmax = per_joint_limit(max_jerk, J, "max_jerk", "rad/s^3")
-    profiles = [_brake_pieces(float(v0[j]), float(a0[j]), float(amax[j]), float(jmax[j]))
-                for j in range(J)]
-    T = max([sum(h for h, _ in pr) for pr in profiles] + [1e-6])
-    return _jerk_pieces_to_cubic(p0, v0, a0, profiles, T, joint_names, kind="stop")
-
-
-def _segment_to(p1, v1, goal, vmax, amax, jmax, min_T, joint_names):
-    """The zero-acceleration S-curve segment (:mod:`trajgen.scurve`) from p1 moving at
-    v1 (toward the goal in every moving joint) to ``goal`` at rest, lasting at least
-    min_T: a PiecewiseCubic, or None where some joint would have to reverse."""
-    if np.array_equal(p1, goal) and not np.any(v1):
-        c = np.zeros((1, 4, p1.size))
-        c[0, 0] = goal
-        return PiecewiseCubic([0.0, max(min_T, 1e-6)], c, joint_names=joint_names,
-                              kind="hold")
-    plan = plan_jerk_limited_from(np.vstack([p1, goal]), v1, vmax, amax, jmax,
-                                  min_durations=np.array([min_T]), joint_names=joint_names)
-    return None if plan is None else plan.trajectory
-
-
-def plan_to_goal_jerk(state, goal: ArrayLike, max_velocity: ArrayLike,
-                      max_acceleration: ArrayLike, max_jerk: ArrayLike,
-                      lower: ArrayLike | None = None, upper: ArrayLike | None = None, *,
-                      duration: float | None = None, late_ok: bool = False,
-                      joint_names=None) -> PiecewiseCubic:
-    """A jerk-limited move from a commanded state (position, velocity, acceleration) to
-    a goal at rest, C2 from the state on.
-
-    Direct where it can be: every joint ramps its acceleration to zero at max_jerk
-    (together: the others coast at zero acceleration until the slowest ramp ends), then
-    one S-curve segment of :mod:`trajgen.scurve` from that speed to the goal at rest,
-    synchronised across joints.  Where a joint's velocity then points away from its goal,
-    the goal is within its braking distance, or the direct move leaves a joint limit:
-    every joint first brakes to rest (:func:`plan_jerk_brake`), then a synchronised
-    rest-to-rest S-curve to the goal.  duration: s, the whole move lasts at least that
-    (the last segment is slowed); None: as fast as this construction allows.  A duration
-    too short for the limits is refused, or (``late_ok``) the fastest move is returned
-    (planned once: a followed target asks for its arrival time and takes what it gets).
-    Refused where even the brake-first move leaves a joint limit."""
-    g, p0, d, v0, vmax, amax = _goal_arguments(state, goal, max_velocity,
-                                               max_acceleration)
-    J = g.size
-    jmax = per_joint_limit(max_jerk, J, "max_jerk", "rad/s^3")
-    a0 = (np.zeros(J) if not isinstance(state, State) else
-          real_array(state.acceleration, "state.acceleration").reshape(-1))
-    if duration is not None:
-        duration = real_number(duration, "duration", low=0.0, high=1e6,
-                               expected="seconds, finite and >= 0")
-    st = State(p0, v0, a0)
-    candidates = []
-    # direct: ramp the acceleration to zero, then one segment
-    ramps = [_ramp_pieces(float(a0[j]), float(jmax[j])) for j in range(J)]
-    tau = max([sum(h for h, _ in pr) for pr in ramps] + [0.0])
-    first = (_jerk_pieces_to_cubic(p0, v0, a0, ramps, tau, joint_names, "move_to")
-             if tau > 0.0 else None)
-    p1 = p0 if first is None else first(first.t_end)
-    v1 = v0 + a0 * np.abs(a0) / (2.0 * jmax)
-    rest = duration - tau if duration is not None else 0.0
-    seg = _segment_to(p1, v1, g, vmax, amax, jmax, rest, joint_names)
-    if seg is not None:
-        candidates.append([first, seg] if first is not None else [seg])
-    # brake first
-    brake = plan_jerk_brake(st, amax, jmax, joint_names=joint_names)
-    stop = brake(brake.t_end)
-    rest = duration - brake.duration if duration is not None else 0.0
-    seg = _segment_to(stop, np.zeros(J), g, vmax, amax, jmax, rest, joint_names)
-    candidates.append([brake, seg])
-    best, late, reason = None, None, ""
-    for parts in candidates:
-        traj = _joined(parts, joint_names, "move_to")
-        too_late = duration is not None and traj.duration > duration * (1.0 + 1e-9) + 1e-9
-        if too_late and not late_ok:
-            continue                                 # cannot make it in that time
-        bad = (_position_breach(traj, lower, upper)
-               if lower is not None or upper is not None else "")
-        if bad:
-            reason = bad
-            continue
-        if too_late:
-            # too slow to be on time: then at its least time (no segment was stretched)
-            if late is None or traj.duration < late.duration:
-                late = traj
-        elif best is None or traj.duration < best.duration:
-            best = traj
-    if best is None and late is not None:
-        return late
-    if best is None:
-        if reason:
-            raise Refused(reason, kind="move_to")
-        least = min(_joined(parts, joint_names, "move_to").duration for parts in candidates)
-        raise InputError("too short for the limits", key="duration", value=duration,
-                         expected=f">= {least:.6g} s (the least time from this state)")
-    return best
 
 
 # ---------------------------------------------------------------------------- timeline
@@ -613,7 +193,8 @@ class LiveTrajectory:
     start: (J,) rad, at rest.  lookahead_s: a change arriving when the stream is at tick
     ``last_tick`` takes effect at the switch tick last_tick + max(1, ceil(lookahead_s rate_hz)),
     planned from the commanded state there; default :data:`DEFAULT_LOOKAHEAD_S`.
-    follow_delay_s: a followed target is reached this long after it was sent.
+    follow_delay_s: a followed target is reached this long after it was sent (None: the
+    delay is chosen from the jitter measured, see :meth:`_choose_delay`).
     follow_gap_s: with no target for this long the arm has braked to rest.  clock: returns
     the tick the stream is at now (realtime streaming may be ahead of the last setpoint
     asked for); default: :attr:`last_tick`.
@@ -626,7 +207,7 @@ class LiveTrajectory:
 
     def __init__(self, robot: Robot, rate_hz: float, start: ArrayLike, *,
                  lookahead_s: float = DEFAULT_LOOKAHEAD_S,
-                 follow_delay_s: float = DEFAULT_FOLLOW_DELAY_S,
+                 follow_delay_s: float | None = DEFAULT_FOLLOW_DELAY_S,
                  follow_gap_s: float = DEFAULT_FOLLOW_GAP_S,
                  clock: Callable[[], int] | None = None):
         if not all(hasattr(robot, n) for n in ("lower", "upper", "max_velocity",
@@ -646,8 +227,8 @@ class LiveTrajectory:
         self.rate = real_number(rate_hz, "rate_hz", low=0.0, high=1e5, open_low=True,
                                 expected="a rate in (0, 100000] Hz")
         self.lookahead_s = check_lookahead(lookahead_s)
-        self.follow_delay_s = real_number(follow_delay_s, "follow_delay_s", low=0.0,
-                                          high=10.0, expected="seconds in [0, 10]")
+        self._follow_delay = (None if follow_delay_s is None else
+                              check_follow_delay(follow_delay_s))
         self.follow_gap_s = real_number(follow_gap_s, "follow_gap_s", low=0.0, high=60.0,
                                         open_low=True, expected="seconds in (0, 60]")
         if clock is not None and not callable(clock):
@@ -685,6 +266,15 @@ class LiveTrajectory:
         #: always here ("brakes").
         self.plan_calls = {"process": 0, "here": 0, "brakes": 0}
         self._worker: PlanningProcess | None = None
+
+    @property
+    def follow_delay_s(self) -> float | None:
+        """The follow delay (s) in use: the one set, else the one the measured jitter
+        chose for the latest target (None before any target)."""
+        if self._follow_delay is not None:
+            return self._follow_delay
+        with self._lock:
+            return None if self._follow is None else self._follow.get("delay")
 
     # ------------------------------------------------------------------ sampling
     @property
@@ -836,10 +426,12 @@ class LiveTrajectory:
         for i, kf in enumerate(keyframes):
             at = f"{key}[{i}]"
             if isinstance(kf, dict):
-                extra = [k for k in kf if k not in ("time", "positions")]
+                extra = [k for k in kf if k not in ("time", "positions", "velocities",
+                                                    "accelerations")]
                 if extra:
                     raise InputError("unknown keyframe key", key=at, value=extra[0],
-                                     expected="time, positions")
+                                     expected="time, positions (velocities, accelerations "
+                                              "on the last)")
                 if "positions" not in kf:
                     raise InputError("a keyframe needs positions", key=at,
                                      value=describe(kf), expected="{time (optional), positions}")
@@ -876,26 +468,119 @@ class LiveTrajectory:
             raise
 
     # ------------------------------------------------------------------ the changes
-    def move_to(self, positions, duration=None) -> Switch:
-        """Go to ``positions`` (J,) rad (or {joint: rad}) and stop there, from the state
-        at the switch tick: the synchronised time-optimal move (:func:`plan_to_goal`), or
-        one lasting ``duration`` s (refused if shorter than the limits allow)."""
+    def move_to(self, positions, duration=None, *, velocities=None, accelerations=None,
+                sync: str | None = None) -> Switch:
+        """Go to ``positions`` (J,) rad (or {joint: rad}) from the state at the switch
+        tick: the synchronised time-optimal move (:func:`plan_to_goal`, or
+        :func:`plan_to_goal_jerk` with jerk limits), or one lasting ``duration`` s
+        (refused if shorter than the limits allow).  ``velocities`` (J,) rad/s (and, with
+        jerk limits, ``accelerations`` (J,) rad/s^2): the state to pass the goal in, then
+        brake to rest beyond it (default: stop there).  ``sync``: "time" (default: every
+        joint arrives together), "phase" (a straight line in joint space where the state
+        allows) or "none" (each joint as fast as it can)."""
         def parse():
             goal = self._positions(positions, "positions", self.current_goal())
-            if duration is None:
-                return goal, None
-            return goal, real_number(duration, "duration", low=0.0, high=1e6, open_low=True,
-                                     expected="seconds > 0, or None (as fast as allowed)")
-        goal, duration = self._checked("move_to", parse)
-        return self._change("move_to", "_move_plan", (goal, duration))
+            dur = None if duration is None else real_number(
+                duration, "duration", low=0.0, high=1e6, open_low=True,
+                expected="seconds > 0, or None (as fast as allowed)")
+            vel, acc = self._end_state(velocities, accelerations)
+            return goal, dur, vel, acc, self._sync(sync)
+        goal, duration, vel, acc, sync = self._checked("move_to", parse)
+        return self._change("move_to", "_move_plan", (goal, duration, vel, acc, sync))
 
-    def replace(self, keyframes) -> Switch:
+    def _end_state(self, velocities, accelerations, key=""):
+        """Validated target ((J,) rad/s or None, (J,) rad/s^2 or None)."""
+        vel = acc = None
+        if velocities is not None:
+            vel = self._vector(velocities, key + "velocities", self.vmax, "rad/s")
+        if accelerations is not None:
+            if self.jmax is None:
+                raise InputError("accelerations need jerk limits", key=key + "accelerations",
+                                 value=describe(accelerations),
+                                 expected="no accelerations on a robot without max_jerk "
+                                          "(its acceleration may jump)")
+            acc = self._vector(accelerations, key + "accelerations", self.amax, "rad/s^2")
+        return vel, acc
+
+    def _vector(self, value, key, bound, unit) -> np.ndarray:
+        """(J,) from a sequence in joint order or a {joint: value} dict (joints left out:
+        0), each within +-bound."""
+        if isinstance(value, dict):
+            unknown = [k for k in value if k not in self.joint_names]
+            if unknown:
+                raise InputError("unknown joint", key=key, value=unknown[0],
+                                 expected=f"one of {list(self.joint_names)}")
+            value = [real_number(value[n], f"{key}.{n}") if n in value else 0.0
+                     for n in self.joint_names]
+        x = real_array(value, key)
+        if x.ndim != 1 or x.size != self.J:
+            raise InputError("wrong number of joints", key=key, value=describe(value),
+                             expected=f"{self.J} values ({unit}), one per joint, or "
+                                      f"{{joint: value}}")
+        out = np.abs(x) > bound
+        if out.any():
+            j = int(np.flatnonzero(out)[0])
+            raise InputError("beyond the limit", key=f"{key}[{j}]", value=float(x[j]),
+                             expected=f"within +-{bound[j]:g} {unit} (joint "
+                                      f"{self.joint_names[j]})")
+        return x.copy()
+
+    @staticmethod
+    def _sync(sync):
+        if sync is None:
+            return "time"
+        if sync not in ("time", "phase", "none"):
+            raise InputError("unknown synchronization", key="sync", value=describe(sync),
+                             expected='"time", "phase" or "none"')
+        return sync
+
+    def jog(self, velocities, *, sync: str | None = None) -> Switch:
+        """Hold ``velocities`` (J,) rad/s (or {joint: rad/s}, the others 0) from the
+        switch tick until the next change: Ruckig's velocity interface to reach them
+        (``sync`` as :meth:`move_to`), then held, braking to rest just in time to stop at
+        the first joint limit in the way (:func:`trajgen.online.plan_jog`)."""
+        def parse():
+            return self._vector(velocities, "velocities", self.vmax, "rad/s"), self._sync(sync)
+        vel, sync = self._checked("jog", parse)
+        return self._change("jog", "_jog_plan", (vel, sync))
+
+    def _jog_plan(self, state, vel, sync):
+        """(the plan of :meth:`jog` from ``state``, its note)."""
+        traj, note = plan_jog(state, vel, self.vmax, self.amax, self.jmax, self.lower,
+                              self.upper, synchronization=sync,
+                              joint_names=self.joint_names)
+        return traj, note
+
+    def replace(self, keyframes, *, sync: str | None = None) -> Switch:
         """From the switch tick on, go through ``keyframes`` [(time or None, (J,) rad),
         ...] and stop at the last; times count from the switch tick, None is timed by the
         limits.  Starts from the commanded state there: position and velocity continuous,
-        acceleration within limits.  One untimed keyframe is :meth:`move_to`."""
-        times, pos = self._checked("replace", lambda: self._keyframes(keyframes))
+        acceleration within limits.  One keyframe is :meth:`move_to` (its time the
+        duration).  The last keyframe, as a {"positions", "velocities",
+        "accelerations"} object, may give the state to pass it in (then brake to rest
+        beyond it, as :meth:`move_to`); ``sync`` as :meth:`move_to` for one keyframe."""
+        def parse():
+            times, pos = self._keyframes(keyframes)
+            vel, acc = self._last_state(keyframes)
+            return times, pos, vel, acc, self._sync(sync)
+        times, pos, vel, acc, sync = self._checked("replace", parse)
+        if vel is not None or acc is not None or sync != "time":
+            return self._change("replace", "_keyframes_plan",
+                                (times, pos, "replace", vel, acc, sync))
         return self._change("replace", "_keyframes_plan", (times, pos, "replace"))
+
+    def _last_state(self, keyframes):
+        """The last keyframe's (velocities, accelerations), validated (None: at rest)."""
+        last = keyframes[-1]
+        if not isinstance(last, dict):
+            return None, None
+        for i, kf in enumerate(keyframes[:-1]):
+            if isinstance(kf, dict) and ("velocities" in kf or "accelerations" in kf):
+                raise InputError("only the last keyframe may give velocities",
+                                 key=f"keyframes[{i}]", value=describe(kf),
+                                 expected="{time (optional), positions}")
+        return self._end_state(last.get("velocities"), last.get("accelerations"),
+                               key=f"keyframes[{len(keyframes) - 1}].")
 
     def append(self, keyframes) -> Switch:
         """Extend the tail: after the current plan comes to rest, go through
@@ -918,7 +603,7 @@ class LiveTrajectory:
                     "jerk-limited brake, each joint as fast as its limits allow")
         traj = plan_stop(state, self.vmax, self.amax, joint_names=self.joint_names)
         note = "straight-line brake"
-        if _position_breach(traj, self.lower, self.upper):
+        if position_breach(traj, self.lower, self.upper):
             traj = plan_brake(state, self.amax, joint_names=self.joint_names)
             note = "per-joint brake: the straight line would leave a joint limit"
         return traj, note
@@ -937,7 +622,7 @@ class LiveTrajectory:
         self.record("stop", True, note, tick)
         return Switch("stop", int(tick), False, note, traj.duration)
 
-    def follow(self, positions, stamp=None) -> Switch:
+    def follow(self, positions, stamp=None, *, follow_delay_s=None) -> Switch:
         """One target of a stream: reached ``follow_delay_s`` after it was sent (its
         ``stamp`` s on the sender's clock, mapped to ours by the smallest seen offset, or
         its arrival), arriving with the stream's velocity (the slope from the previous
@@ -952,21 +637,41 @@ class LiveTrajectory:
                     raise
                 raise Refused(f"target outside the joint limits (never clipped): {e}",
                               kind="follow") from None
+            delay = (None if follow_delay_s is None else
+                     check_follow_delay(follow_delay_s))
             if stamp is None:
-                return goal, None
-            return goal, real_number(stamp, "stamp", expected="the sender's clock, s, finite")
+                return goal, None, delay
+            return goal, real_number(stamp, "stamp",
+                                     expected="the sender's clock, s, finite"), delay
         try:
             follow = self._checked("follow", parse)
         except Refused as e:
             raise self._refuse("follow", None, e.reason) from None
         return self._change("follow", None, follow=follow)
 
-    def _move_plan(self, state, goal, duration):
+    def _move_plan(self, state, goal, duration, vel=None, acc=None, sync="time"):
         """(the move of :meth:`move_to` from ``state``, its note)."""
-        return self._goal_plan(state, goal, duration, "move_to"), ""
+        if vel is None and acc is None and sync == "time":
+            traj = self._goal_plan(state, goal, duration, "move_to")
+        else:
+            traj = self._goal_plan(state, goal, duration, "move_to", velocity=vel,
+                                   acceleration=acc, sync=sync)
+        return traj, self._goal_note(traj)
 
-    def _keyframes_plan(self, state, times, pos, kind):
+    @staticmethod
+    def _goal_note(traj) -> str:
+        if traj.kind == BRAKE_THEN_MOVE:
+            return "brake-then-move: the direct move would leave a joint limit"
+        return ""
+
+    def _keyframes_plan(self, state, times, pos, kind, vel=None, acc=None, sync="time"):
         """(the plan of :meth:`replace` or :meth:`append` from ``state``, its note)."""
+        if vel is not None or acc is not None or sync != "time":
+            if len(pos) == 1:
+                return self._move_plan(state, pos[0], times[0], vel, acc, sync)
+            raise Refused("velocities, accelerations or sync on a replace of several "
+                          "keyframes: not supported yet (one keyframe, or move_to, "
+                          "takes them)", kind=kind)
         return self._keyframe_plan(state, times, pos, kind), ""
 
     # ------------------------------------------------------------------ planning
@@ -983,7 +688,7 @@ class LiveTrajectory:
             limits = _Limits(tuple(self.joint_names), self.lower, self.upper, self.vmax,
                              self.amax, self.jmax)
             self._worker = PlanningProcess(
-                _planning_copy, (limits, self.rate, self.lookahead_s, self.follow_delay_s,
+                _planning_copy, (limits, self.rate, self.lookahead_s, self._follow_delay,
                                  self.follow_gap_s),
                 notify=lambda answering, note: self.record(PLANNER, answering, note),
                 **options)
@@ -1066,7 +771,7 @@ class LiveTrajectory:
                 state = self._state(switch)
                 follow_state = dict(self._follow) if self._follow else None
             if follow is not None:
-                how = "_jerk_follow_plan" if self.jmax is not None else "_follow_plan"
+                how = "_follow_plan"
                 args = (switch, follow, follow_state, self._now())
             t0 = _time.perf_counter()
             try:
@@ -1157,14 +862,39 @@ class LiveTrajectory:
                 raise Refused(f"the plan does not start at the switch state: {name} of "
                               f"joint {self.joint_names[j]} off by {gap[j]:.3g}", kind=kind)
 
-    def _goal_plan(self, state, goal, duration, kind, late_ok=False):
+    def _goal_plan(self, state, goal, duration, kind, late_ok=False, *, velocity=None,
+                   acceleration=None, sync="time", info=None, brake_after=True):
+        """The move from ``state`` to ``goal`` (Ruckig, jerk-limited with jerk limits),
+        passing it at ``velocity`` / ``acceleration`` (None: at rest) and then, with
+        ``brake_after``, braking to rest beyond it; Refused (of ``kind``) where it would
+        leave a joint limit even braking first."""
+        names = self.joint_names
         try:
             if self.jmax is not None:
-                return plan_to_goal_jerk(state, goal, self.vmax, self.amax, self.jmax,
+                traj = plan_to_goal_jerk(state, goal, self.vmax, self.amax, self.jmax,
                                          self.lower, self.upper, duration=duration,
-                                         late_ok=late_ok, joint_names=self.joint_names)
-            return plan_to_goal(state, goal, self.vmax, self.amax, self.lower, self.upper,
-                                duration=duration, joint_names=self.joint_names)
+                                         late_ok=late_ok, joint_names=names,
+                                         target_velocity=velocity,
+                                         target_acceleration=acceleration,
+                                         synchronization=sync, info=info)
+            else:
+                traj = plan_to_goal(state, goal, self.vmax, self.amax, self.lower,
+                                    self.upper, duration=duration, joint_names=names,
+                                    target_velocity=velocity, synchronization=sync,
+                                    late_ok=late_ok, info=info)
+            moving = velocity is not None and np.any(velocity != 0.0)
+            moving = moving or (acceleration is not None and np.any(acceleration != 0.0))
+            if not (moving and brake_after):
+                return traj
+            end = end_state(traj)
+            brake = (plan_jerk_brake(end, self.amax, self.jmax, joint_names=names)
+                     if self.jmax is not None else
+                     plan_brake(end, self.amax, joint_names=names))
+            whole = joined([traj, brake], names, kind)
+            bad = position_breach(whole, self.lower, self.upper)
+            if bad:
+                raise Refused(f"braking after the goal's velocity: {bad}", kind=kind)
+            return whole
         except Refused as e:
             raise Refused(e.reason, kind=kind) from None
 
@@ -1204,7 +934,7 @@ class LiveTrajectory:
             ratio = self._segment_ratios(traj, tt)
             worst = float(ratio.max())
             if worst <= 1.0:
-                if _position_breach(traj, self.lower, self.upper):
+                if position_breach(traj, self.lower, self.upper):
                     break                        # swings past a joint limit: stop at each
                 return traj
             h = np.diff(tt)
@@ -1228,14 +958,19 @@ class LiveTrajectory:
         too soon for the limits is refused."""
         J, names = self.J, self.joint_names
         a0 = np.asarray(state.acceleration, dtype=float)
-        ramps = [_ramp_pieces(float(a0[j]), float(self.jmax[j])) for j in range(J)]
-        tau = max([sum(h for h, _ in pr) for pr in ramps] + [0.0])
-        first = (_jerk_pieces_to_cubic(state.position, state.velocity, a0, ramps, tau,
-                                       names, kind) if tau > 0.0 else None)
         starts = []
-        if first is not None:
-            starts.append((first, first(first.t_end),
-                           state.velocity + a0 * np.abs(a0) / (2.0 * self.jmax)))
+        if np.any(a0 != 0.0):
+            # the acceleration ramped to zero at max_jerk, each joint on its own (the
+            # others hold their velocity): Ruckig's velocity interface, unsynchronised
+            v1 = state.velocity + a0 * np.abs(a0) / (2.0 * self.jmax)
+            try:
+                first = plan_to_velocity(state, v1, np.maximum(self.vmax, np.abs(v1)),
+                                         self.amax, self.jmax, synchronization="none",
+                                         joint_names=names, kind=kind)
+            except InputError:
+                first = None
+            if first is not None:
+                starts.append((first, first(first.t_end), v1))
         else:
             starts.append((None, state.position, state.velocity))
         brake = plan_jerk_brake(state, self.amax, self.jmax, joint_names=names)
@@ -1246,8 +981,8 @@ class LiveTrajectory:
             plan = self._timed_through(p1, v1, pos, times, t_lead, kind)
             if plan is None:
                 continue
-            traj = _joined([lead, plan] if lead is not None else [plan], names, kind)
-            bad = _position_breach(traj, self.lower, self.upper)
+            traj = joined([lead, plan] if lead is not None else [plan], names, kind)
+            bad = position_breach(traj, self.lower, self.upper)
             if not bad:
                 return traj
             reason = bad
@@ -1286,29 +1021,6 @@ class LiveTrajectory:
             raise Refused(f"keyframe {i} at {times[i]:g} s is too soon for the jerk limit "
                           f"(reachable at {at[i] + t_lead:.4g} s at the earliest)", kind=kind)
         return plan.trajectory
-
-    def _jerk_follow_plan(self, state, switch, follow, fstate, arrived):
-        """A followed target with jerk limits: the jerk-limited move to the target at
-        rest (:func:`plan_to_goal_jerk`), arriving ``follow_delay_s`` after it was sent
-        where the limits allow (else as fast as they allow, the lag reported); each new
-        target replans from the moving state, so the stream stays C2.  ``arrived``: the
-        tick the target arrived at."""
-        goal, stamp = follow
-        t_switch = switch / self.rate
-        if fstate is None:
-            fstate = {"offset": None, "targets": [], "lag": 0.0}
-        fstate = dict(fstate)
-        t_sent = self._sent_time(fstate, arrived / self.rate, stamp)
-        want = t_sent + self.follow_delay_s - t_switch
-        traj = self._goal_plan(state, goal, want if want > 0.0 else None, "follow",
-                               late_ok=True)
-        lag = t_switch + traj.duration - t_sent
-        fstate["lag"] = lag
-        fstate["targets"] = [(t_switch + traj.duration, goal, np.zeros(self.J))]
-        note = f"lag {lag:.3f} s"
-        if lag > self.follow_delay_s + 1.5 / self.rate:
-            note += ": the target is too fast, reached at rest as fast as the limits allow"
-        return traj, note, fstate
 
     def _chain(self, state, pos, kind):
         """Time-optimal moves from the state to each keyframe in turn, at rest at each."""
@@ -1355,97 +1067,139 @@ class LiveTrajectory:
 
     # ------------------------------------------------------------------ follow
     def _follow_plan(self, state, switch, follow, fstate, arrived):
-        """The plan of one followed target.  The reference is a Hermite spline through
-        the targets, each reached ``follow_delay_s`` after it was sent, with a tangent
-        fixed when it arrives (the slope of the parabola through the last three targets,
-        within max_velocity).  The plan runs from the switch state through the targets
-        still ahead (so it is the previous plan until the last of them: a Hermite piece
-        between the same ends is the same cubic) to the new one, then coasts at its
-        tangent until ``follow_gap_s`` after it was sent and brakes to rest in a straight
-        line.  A plan that breaks a limit reaches the new target later (the lag, reported
-        and recovered gradually); failing that, it goes there at rest as fast as the
-        limits allow.  ``arrived``: the tick the target arrived at."""
-        goal, stamp = follow
+        """The plan of one followed target.  The reference is the parabola through the
+        last (up to) three targets on the sender's clock (so its velocity and acceleration
+        are estimated from the stamps), delayed by the follow delay D (``follow_delay_s``,
+        or chosen from the measured jitter: :meth:`_choose_delay`): the setpoint at t is
+        the reference at t - D, so the arm passes through each target D after it was sent
+        with the stream's velocity.  The plan joins the reference one target interval
+        after the switch (:func:`_blend`: three cubics of constant jerk from the switch
+        state, acceleration included, to the reference's position, velocity and
+        acceleration, so the stream stays C2 across targets), goes on along
+        it for one more interval, then at constant velocity until 1.5 intervals after the
+        target was due (or ``follow_gap_s`` after it was sent, if sooner), then brakes to
+        rest, so a stream that stops ends at rest with no timer.  A plan that breaks a limit holds
+        the reference's velocity instead of its acceleration; failing that the target is
+        reached as fast as the limits allow (Ruckig's move, moving on at the stream's
+        velocity, or at rest), the lag reported.  ``arrived``: the tick the target arrived at."""
+        goal, stamp, delay = follow
         t_switch = switch / self.rate
         arrival = arrived / self.rate
-        if fstate is None:
-            fstate = {"offset": None, "targets": [], "lag": 0.0}
-        fstate = dict(fstate)
+        fstate = dict(fstate) if fstate else {"offset": None, "targets": [], "lag": 0.0}
         t_sent = self._sent_time(fstate, arrival, stamp)
-        # Recent targets (t_sent, q) for the tangent; older ones are forgotten.
+        late = fstate.get("late", []) + [max(arrival - t_sent, 0.0)]
+        fstate["late"] = late[-FOLLOW_WINDOW:]
+        D = self._choose_delay(fstate, delay)
         recent = [(t, q) for t, q in fstate.get("recent", [])
                   if t < t_sent and t_sent - t < self.follow_gap_s]
         recent = (recent + [(t_sent, goal)])[-3:]
         fstate["recent"] = recent
-        v_new = self._tangent(recent)
-        min_step = 2.0 / self.rate
-        ahead = [(t, q, v) for t, q, v in fstate["targets"] if t > t_switch + min_step]
-        interval = t_sent - recent[-2][0] if len(recent) > 1 else self.follow_delay_s
-        ahead = ahead[-1:]             # only the previous target: a late arm skips ahead
-        options = []
-        lags = [max(self.follow_delay_s, fstate["lag"] - 0.03 * interval)]
-        if fstate["lag"] > lags[0]:
-            lags.append(fstate["lag"])
-        if ahead and len(recent) == 3:
-            # The previous target's tangent, now that its successor is known: the slope
-            # of the parabola through it and its two neighbours (Catmull-Rom's rule).
-            (t0, q0), (t1, q1), (t2, q2) = recent
-            h1, h2 = max(t1 - t0, 1e-3), max(t2 - t1, 1e-3)
-            mid = ((q1 - q0) / h1 * h2 + (q2 - q1) / h2 * h1) / (h1 + h2)
-            tr, qr, _ = ahead[-1]
-            options.append(([(tr, qr, np.clip(mid, -self.vmax, self.vmax))], lags, 4))
-        if ahead:
-            options.append((ahead, lags, 4))
-        # Straight from the switch state: the catching-up lag, then later and later.
-        options.append(([], [lags[0]], _FOLLOW_TRIES))
+        interval = t_sent - recent[-2][0] if len(recent) > 1 else 1.0 / 30.0
+        blend = min(max(interval, 2.0 / self.rate), 0.2)
         last = None
-        for keep, try_lags, grow in options:
-            t_from = keep[-1][0] if keep else t_switch
-            hs = [max(t_sent + lag - t_from, min_step, 0.5 * interval) for lag in try_lags]
-            for _ in range(grow):
-                hs.append(hs[-1] * (_FOLLOW_GROWTH if not keep else 1.1))
-            for h in hs:
-                coast = max(0.0, t_sent + self.follow_gap_s - (t_from + h))
-                for cs in ((coast, 0.0) if coast > 0.0 else (0.0,)):
-                    knots = keep + [(t_from + h, goal, v_new)]
-                    traj = self._follow_segment(state, t_switch, knots, cs)
-                    if self._segment_ratios(traj, None).max() > 1.0 + 1e-9:
-                        continue                 # the closed-form peaks already break one
-                    try:
-                        self._prove(traj, state, "follow")
-                    except Refused as e:
-                        last = e
-                        continue
-                    lag = t_from + h - t_sent
-                    fstate["lag"] = lag
-                    fstate["targets"] = knots
-                    note = f"lag {lag:.3f} s"
-                    if lag > self.follow_delay_s + 1.5 / self.rate:
-                        note += (": the target is too fast, followed as fast as the "
-                                 "limits allow")
-                    return traj, note, fstate
-        # Still too fast: as fast as the limits allow, to rest at the target.
-        traj = plan_to_goal(state, goal, self.vmax, self.amax, self.lower, self.upper,
-                            joint_names=self.joint_names)
-        lag = t_switch + traj.duration - t_sent
+        for H in (4.0 * blend, 8.0 * blend, 2.0 * blend, blend):
+            # join the reference H after the switch (later and later: gentler)
+            t1 = max(t_switch + H, t_sent + D)
+            q1, v1, a1 = self._reference(recent, t1 - D)
+            # the stream has stopped: brake once 1.5 intervals pass after the target was
+            # due with no other (or follow_gap_s after it was sent, if sooner)
+            t_end = min(t_sent + self.follow_gap_s, t_sent + D + 1.5 * interval)
+            t_end = max(t_end, t_switch + 2.0 / self.rate)
+            for acc in ((a1, np.zeros(self.J)) if np.any(a1) else (a1,)):
+                try:
+                    traj, took = self._follow_segment(state, t1 - t_switch, q1, v1, acc,
+                                                      t_end - t1, predict=interval)
+                    self._prove(traj, state, "follow")
+                except (Refused, InputError) as e:
+                    last = e
+                    continue
+                lag = D + max(0.0, took - (t1 - t_switch))   # on the reference, or late
+                return self._followed(fstate, traj, D, t1, goal, v1, lag, "")
+        # Too fast for the reference: to the target as fast as the limits allow.
+        v_t = np.clip(self._reference(recent, t_sent)[1], -self.vmax, self.vmax)
+        for v_goal in (v_t, np.zeros(self.J)):
+            try:
+                reach = self._goal_plan(state, goal, None, "follow", velocity=v_goal,
+                                        brake_after=False)
+                h = reach.duration
+                traj, _ = self._follow_segment(state, h, goal, v_goal, np.zeros(self.J),
+                                            max(0.0, t_sent + self.follow_gap_s
+                                                - t_switch - h), lead=reach)
+                self._prove(traj, state, "follow")
+            except (Refused, InputError) as e:
+                last = e
+                continue
+            lag = t_switch + h - t_sent
+            why = f" ({last.reason if isinstance(last, Refused) else last})" if last else ""
+            how = "moving on" if np.any(v_goal) else "at rest"
+            note = (f": the target is too fast, reached {how} as fast as the limits allow"
+                    f"{why}")
+            return self._followed(fstate, traj, D, t_switch + h, goal, v_goal, lag, note)
+        raise last if isinstance(last, Refused) else Refused(str(last), kind="follow")
+
+    def _followed(self, fstate, traj, D, t_at, goal, v, lag, note):
+        """(plan, note, follow state) of an accepted follow target."""
         fstate["lag"] = lag
-        fstate["targets"] = [(t_switch + traj.duration, goal, np.zeros(self.J))]
-        note = (f"lag {lag:.3f} s: the target is too fast, reached at rest as fast as the "
-                f"limits allow ({last.reason if last else ''})")
-        return traj, note, fstate
+        fstate["delay"] = D
+        fstate["targets"] = [(t_at, goal, v)]
+        text = f"lag {lag:.3f} s"
+        if not note and lag > D + 1.5 / self.rate:
+            note = ": the target is too fast, followed as fast as the limits allow"
+        return traj, text + note + f"; delay {D * 1e3:.1f} ms", fstate
+
+    def _choose_delay(self, fstate, given) -> float:
+        """The follow delay D (s): ``given`` (the message's ``follow_delay_s``), else
+        the session's :attr:`follow_delay_s` if set, else chosen from the jitter
+        measured: the look-ahead plus the latest arrival (after the earliest, over the
+        last :data:`FOLLOW_WINDOW` targets) plus two ticks, smoothed (gain 0.1 a target,
+        so a late packet moves the reference gently); before
+        :data:`FOLLOW_WARMUP` targets the jitter is taken as
+        :data:`FOLLOW_JITTER_GUESS_S`."""
+        if given is not None:
+            return float(given)
+        if self._follow_delay is not None:
+            return self._follow_delay
+        late = fstate.get("late", [])
+        jitter = max(late) if len(late) >= FOLLOW_WARMUP else FOLLOW_JITTER_GUESS_S
+        want = min(self.lookahead_ticks / self.rate + jitter + 2.0 / self.rate, 1.0)
+        prev = fstate.get("delay")
+        return want if prev is None else prev + 0.1 * (want - prev)
+
+    @staticmethod
+    def _reference(recent, tau):
+        """(position, velocity, acceleration) (J,) at sender time ``tau`` of the
+        parabola through 1-3 targets [(t, q)] (a line through two, a constant for
+        one)."""
+        (tn, qn) = recent[-1]
+        if len(recent) == 1:
+            z = np.zeros_like(qn)
+            return qn.copy(), z, z.copy()
+        t1, q1 = recent[-2]
+        h2 = max(tn - t1, 1e-3)
+        s2 = (qn - q1) / h2
+        if len(recent) == 2:
+            return qn + s2 * (tau - tn), s2, np.zeros_like(qn)
+        t0, q0 = recent[0]
+        s1 = (q1 - q0) / max(t1 - t0, 1e-3)
+        c = (s2 - s1) / max(tn - t0, 1e-3)          # second divided difference
+        dt = tau - tn
+        # q(t) = qn + s2 (t - tn) + c (t - tn)(t - t1)
+        pos = qn + s2 * dt + c * dt * (tau - t1)
+        vel = s2 + c * (2.0 * tau - tn - t1)
+        return pos, vel, 2.0 * c
 
     @staticmethod
     def _sent_time(fstate, arrival, stamp):
-        """When a target was sent, on our clock (s), smoothed so that the spacing of the
-        targets is the sender's and not the jitter of their arrival.  Stamped: the
-        stamp plus an offset that follows (arrival - stamp) slowly (gain 0.02, so clock
-        drift is followed and one late packet moves it by 2 % of its lateness).  Not
-        stamped: a phase-locked estimate, the predicted time (the last plus the mean
-        interval) corrected by a tenth of its error, the interval by a hundredth."""
+        """When a target was sent, on our clock (s), so that the spacing of the targets
+        is the sender's and not the jitter of their arrival.  Stamped: the stamp plus the
+        smallest offset (arrival - stamp) of the last :data:`FOLLOW_WINDOW` targets (the
+        quickest delivery; clock drift is followed as the window moves).  Not stamped: a
+        phase-locked estimate, the predicted time (the last plus the mean interval)
+        corrected by a tenth of its error, the interval by a hundredth."""
         if stamp is not None:
-            off = arrival - stamp
-            prev = fstate.get("offset")
-            fstate["offset"] = off if prev is None else prev + 0.02 * (off - prev)
+            offs = (fstate.get("offsets", []) + [arrival - stamp])[-FOLLOW_WINDOW:]
+            fstate["offsets"] = offs
+            fstate["offset"] = min(offs)
             fstate["pll"] = None
             return stamp + fstate["offset"]
         pll = fstate.get("pll")
@@ -1462,43 +1216,39 @@ class LiveTrajectory:
         fstate["pll"] = (t, max(interval + 0.01 * err, 1e-3))
         return t
 
-    def _tangent(self, recent):
-        """Velocity (J,) at the last of 1-3 targets [(t, q)]: the slope of the parabola
-        through them (the secant for two), within max_velocity."""
-        if len(recent) < 2:
-            return np.zeros(self.J)
-        (t1, q1), (t2, q2) = recent[-2], recent[-1]
-        h2 = max(t2 - t1, 1e-3)
-        s2 = (q2 - q1) / h2
-        if len(recent) == 3:
-            t0, q0 = recent[0]
-            h1 = max(t1 - t0, 1e-3)
-            s1 = (q1 - q0) / h1
-            s2 = s2 + (s2 - s1) * h2 / (h1 + h2)
-        return np.clip(s2, -self.vmax, self.vmax)
-
-    def _follow_segment(self, state, t_switch, knots, coast):
-        """Hermite from the switch state through ``knots`` [(t, q, v)] (absolute times),
-        coasting at the last tangent for ``coast`` s, then braking in a straight line to
-        rest; local time 0 is the switch."""
-        tt = np.array([0.0] + [t - t_switch for t, _, _ in knots])
-        p = np.vstack([state.position] + [q for _, q, _ in knots])
-        m = np.vstack([state.velocity] + [v for _, _, v in knots])
-        seg = hermite(tt, p, m, joint_names=self.joint_names)
-        times = tt.tolist()
-        coeffs = list(seg.coeffs)
-        p_end, vend = p[-1], m[-1]
-        if np.any(vend != 0.0):
-            if coast > 0.0:
-                c = np.zeros((4, self.J))
-                c[0], c[1] = p_end, vend
-                coeffs.append(c)
-                times.append(times[-1] + coast)
-                p_end = p_end + vend * coast
-            T = float(np.max(np.abs(vend) / self.amax))
-            c = np.zeros((4, self.J))
-            c[0], c[1], c[2] = p_end, vend, -0.5 * vend / T
-            coeffs.append(c)
-            times.append(times[-1] + T)
-        return PiecewiseCubic(np.array(times), np.array(coeffs),
-                              joint_names=self.joint_names, kind="follow")
+    def _follow_segment(self, state, h, q1, v1, a1, hold, lead=None, predict=None):
+        """From the switch state (local time 0) to (q1, v1, a1) at h s (``lead``: that
+        plan; else :func:`_blend`, continuous in acceleration; a negative ``hold``: cut
+        ``-hold`` s before its end, where the brake starts), then
+        on at constant acceleration a1 for ``predict`` s (None: ``hold``), at constant
+        velocity for the rest of ``hold`` s (without jerk limits; with them the brake
+        starts there), then a brake to rest (a straight line without jerk limits, each
+        joint at its limits with them).  Returns (the plan, the lead's duration)."""
+        names = self.joint_names
+        if lead is None:
+            lead = _blend(state, h, q1, v1, a1, names)
+        took = lead.duration
+        if hold < 0.0:                           # the brake starts inside the lead
+            lead = _cut(lead, h + hold)
+            hold, a1 = 0.0, lead(lead.t_end, 2)
+        parts = [lead]
+        end = end_state(lead)
+        p, v = end.position, end.velocity
+        a = a1 if self.jmax is None or np.any(a1) else end.acceleration
+        first = hold if predict is None else min(hold, predict)
+        for length, acc in ((first, a), (hold - first, None)):
+            if length <= 0.0 or (acc is None and self.jmax is not None):
+                continue
+            acc = np.zeros(self.J) if acc is None else acc
+            c = np.zeros((1, 4, self.J))
+            c[0, 0], c[0, 1], c[0, 2] = p, v, 0.5 * acc
+            parts.append(PiecewiseCubic([0.0, length], c, joint_names=names,
+                                        kind="follow"))
+            p, v = p + length * (v + 0.5 * acc * length), v + acc * length
+        if self.jmax is not None:
+            parts.append(plan_jerk_brake(State(p, v, a), self.amax, self.jmax,
+                                         joint_names=names))
+        elif np.any(v != 0.0):
+            parts.append(plan_stop(State(p, v, np.zeros(self.J)), np.maximum(
+                self.vmax, np.abs(v)), self.amax, joint_names=names))
+        return joined(parts, names, "follow"), took

@@ -38,7 +38,7 @@ from trajgen.online import (BRAKE_THEN_MOVE, Refused, State, end_state, joined, 
                             plan_to_goal_jerk, plan_to_velocity, position_breach)
 from trajgen.piecewise import PiecewiseCubic
 from trajgen.planning_process import PlanningProcess, Unavailable
-from trajgen.robot import Robot
+from trajgen.robot import DEFAULT_JERK_PER_S, Robot
 from trajgen.splines import hermite
 from trajgen.timing import plan_jerk_limited_from, rest_to_rest_duration
 from trajgen.validate import describe, real_array, real_number
@@ -69,6 +69,12 @@ FOLLOW_WINDOW = 64
 #: Follow: targets before the measured jitter is used, and the jitter assumed until then (s).
 FOLLOW_WARMUP = 8
 FOLLOW_JITTER_GUESS_S = 0.01
+#: Follow: a plan joins the reference this many target intervals after its switch (the
+#: first that passes the proof; longer is gentler: the jerk of a correction falls with
+#: the cube of its length, while a stream that stops still brakes at once)
+_FOLLOW_BLEND = (8.0, 4.0, 2.0, 1.0)
+#: Follow: how much later (s) than twice its time Ruckig's move to the reference may come
+_FOLLOW_LATE_S = 0.25
 #: Default follow gap (s): when no target has come for this long the arm brakes to rest.
 DEFAULT_FOLLOW_GAP_S = 0.15
 #: How often a change that missed its switch tick is replanned before it is refused.
@@ -1097,38 +1103,82 @@ class LiveTrajectory:
         interval = t_sent - recent[-2][0] if len(recent) > 1 else 1.0 / 30.0
         blend = min(max(interval, 2.0 / self.rate), 0.2)
         last = None
-        for H in (4.0 * blend, 8.0 * blend, 2.0 * blend, blend):
-            # join the reference H after the switch (later and later: gentler)
+        for n, H in enumerate(m * blend for m in _FOLLOW_BLEND):
+            # join the reference H after the switch (sooner and sooner: gentle first)
             t1 = max(t_switch + H, t_sent + D)
             q1, v1, a1 = self._reference(recent, t1 - D)
             # the stream has stopped: brake once 1.5 intervals pass after the target was
             # due with no other (or follow_gap_s after it was sent, if sooner)
             t_end = min(t_sent + self.follow_gap_s, t_sent + D + 1.5 * interval)
             t_end = max(t_end, t_switch + 2.0 / self.rate)
-            for acc in ((a1, np.zeros(self.J)) if np.any(a1) else (a1,)):
+            for acc in ((a1, np.zeros(self.J)) if np.any(a1) and n == 0 else (a1,)):
                 try:
                     traj, took = self._follow_segment(state, t1 - t_switch, q1, v1, acc,
                                                       t_end - t1, predict=interval)
+                    self._quick_reject(traj)
                     self._prove(traj, state, "follow")
                 except (Refused, InputError) as e:
                     last = e
                     continue
                 lag = D + max(0.0, took - (t1 - t_switch))   # on the reference, or late
                 return self._followed(fstate, traj, D, t1, goal, v1, lag, "")
+        # The blends break a limit (a stream starting, a jump): Ruckig's move to the
+        # reference state H after the switch, within the limits, late if it must be (not
+        # much: a reference far away is a target too fast, below).
+        for H in (m * blend for m in _FOLLOW_BLEND[:1]):
+            t1 = max(t_switch + H, t_sent + D)
+            q1, v1, a1 = self._reference(recent, t1 - D)
+            v1 = np.clip(v1, -self.vmax, self.vmax)
+            a1 = (np.zeros(self.J) if self.jmax is None else
+                  np.clip(a1, -0.5 * self.amax, 0.5 * self.amax))
+            try:
+                if self.jmax is None:
+                    # smooth even without jerk limits: Ruckig with the jerk trajgen
+                    # plans with by default (the double integrator's plan jumps in
+                    # acceleration by max_acceleration at each phase)
+                    reach = plan_to_goal_jerk(state, q1, self.vmax, self.amax,
+                                              DEFAULT_JERK_PER_S * self.amax,
+                                              duration=t1 - t_switch, late_ok=True,
+                                              joint_names=self.joint_names,
+                                              target_velocity=v1)
+                else:
+                    reach = self._goal_plan(state, q1, t1 - t_switch, "follow",
+                                            late_ok=True, velocity=v1, acceleration=a1,
+                                            brake_after=False)
+                if reach.duration > 2.0 * (t1 - t_switch) + _FOLLOW_LATE_S:
+                    raise Refused(f"the reference is {reach.duration:.3g} s away",
+                                  kind="follow")
+                traj, took = self._follow_segment(state, reach.duration, q1, v1, a1,
+                                                  t_end - t_switch - reach.duration,
+                                                  lead=reach, predict=interval)
+                self._quick_reject(traj)
+                self._prove(traj, state, "follow")
+            except (Refused, InputError) as e:
+                last = e
+                continue
+            lag = D + max(0.0, took - (t1 - t_switch))
+            return self._followed(fstate, traj, D, t_switch + took, goal, v1, lag, "")
         # Too fast for the reference: to the target as fast as the limits allow.
         v_t = np.clip(self._reference(recent, t_sent)[1], -self.vmax, self.vmax)
+        best = None
         for v_goal in (v_t, np.zeros(self.J)):
             try:
                 reach = self._goal_plan(state, goal, None, "follow", velocity=v_goal,
                                         brake_after=False)
                 h = reach.duration
                 traj, _ = self._follow_segment(state, h, goal, v_goal, np.zeros(self.J),
-                                            max(0.0, t_sent + self.follow_gap_s
-                                                - t_switch - h), lead=reach)
+                                               max(0.0, t_sent + self.follow_gap_s
+                                                   - t_switch - h), lead=reach)
                 self._prove(traj, state, "follow")
             except (Refused, InputError) as e:
                 last = e
                 continue
+            if best is None or h < best[1]:          # the sooner of the two
+                best = (traj, h, v_goal)
+            if h <= 2.0 * blend + _FOLLOW_LATE_S:
+                break                                # soon enough: not at rest too
+        if best is not None:
+            traj, h, v_goal = best
             lag = t_switch + h - t_sent
             why = f" ({last.reason if isinstance(last, Refused) else last})" if last else ""
             how = "moving on" if np.any(v_goal) else "at rest"
@@ -1136,6 +1186,15 @@ class LiveTrajectory:
                     f"{why}")
             return self._followed(fstate, traj, D, t_switch + h, goal, v_goal, lag, note)
         raise last if isinstance(last, Refused) else Refused(str(last), kind="follow")
+
+    def _quick_reject(self, traj) -> None:
+        """Refused at once where the closed-form peaks of ``traj``'s segments already
+        break max_velocity or max_acceleration (:meth:`_segment_ratios`): a follow plan
+        tries several shapes, and the exact proof is for the ones that may pass."""
+        ratio = self._segment_ratios(traj)
+        if ratio.max() > 1.0 + 1e-9:
+            raise Refused(f"a velocity or acceleration peak {ratio.max():.3g}x its limit "
+                          f"(closed form)", kind="follow")
 
     def _followed(self, fstate, traj, D, t_at, goal, v, lag, note):
         """(plan, note, follow state) of an accepted follow target."""
@@ -1148,15 +1207,17 @@ class LiveTrajectory:
         return traj, text + note + f"; delay {D * 1e3:.1f} ms", fstate
 
     def _choose_delay(self, fstate, given) -> float:
-        """The follow delay D (s): ``given`` (the message's ``follow_delay_s``), else
-        the session's :attr:`follow_delay_s` if set, else chosen from the jitter
+        """The follow delay D (s): ``given`` (the message's ``follow_delay_s``, kept for
+        the stream's later targets), else the session's :attr:`follow_delay_s` if set, else chosen from the jitter
         measured: the look-ahead plus the latest arrival (after the earliest, over the
         last :data:`FOLLOW_WINDOW` targets) plus two ticks, smoothed (gain 0.1 a target,
         so a late packet moves the reference gently); before
         :data:`FOLLOW_WARMUP` targets the jitter is taken as
         :data:`FOLLOW_JITTER_GUESS_S`."""
+        given = fstate.get("given") if given is None else float(given)
+        fstate["given"] = given                  # a stream keeps the delay it was given
         if given is not None:
-            return float(given)
+            return given
         if self._follow_delay is not None:
             return self._follow_delay
         late = fstate.get("late", [])
@@ -1231,6 +1292,7 @@ class LiveTrajectory:
         if hold < 0.0:                           # the brake starts inside the lead
             lead = _cut(lead, h + hold)
             hold, a1 = 0.0, lead(lead.t_end, 2)
+        self._quick_reject(lead)
         parts = [lead]
         end = end_state(lead)
         p, v = end.position, end.velocity
@@ -1249,6 +1311,9 @@ class LiveTrajectory:
             parts.append(plan_jerk_brake(State(p, v, a), self.amax, self.jmax,
                                          joint_names=names))
         elif np.any(v != 0.0):
-            parts.append(plan_stop(State(p, v, np.zeros(self.J)), np.maximum(
-                self.vmax, np.abs(v)), self.amax, joint_names=names))
+            # the straight line to rest (plan_stop's, in closed form: one piece)
+            T = float(np.max(np.abs(v) / self.amax))
+            c = np.zeros((1, 4, self.J))
+            c[0, 0], c[0, 1], c[0, 2] = p, v, -0.5 * v / T
+            parts.append(PiecewiseCubic([0.0, T], c, joint_names=names, kind="stop"))
         return joined(parts, names, "follow"), took

@@ -462,7 +462,7 @@ class Arm:
         self.joint_names = streamer.joint_names
         self.rate_hz = streamer.rate_hz
 
-    def _change(self, kind: str, *args):
+    def _change(self, kind: str, *args, **options):
         """Call the live trajectory's ``kind`` with ``args`` (it validates them and records
         every refusal, bad input included, as an event)."""
         try:
@@ -471,28 +471,40 @@ class Arm:
             if not self._streamer.finished:     # braking after a stall: still logged
                 self.trajectory.record_refusal(kind, str(exc))
             raise
-        return getattr(self.trajectory, kind)(*args)
+        return getattr(self.trajectory, kind)(*args, **options)
 
-    def move_to(self, positions: npt.ArrayLike | dict, duration: float | None = None):
+    def move_to(self, positions: npt.ArrayLike | dict, duration: float | None = None, *,
+                velocities=None, accelerations=None, sync: str | None = None):
         """Go to ``positions`` and come to rest there, from the state at the switch tick;
         ``duration`` s (None: as fast as the limits allow).  A ``{joint: rad}`` dict that
-        leaves joints out holds them at their current goal."""
-        return self._change("move_to", positions, duration)
+        leaves joints out holds them at their current goal.  ``velocities`` (rad/s) and
+        ``accelerations`` (rad/s^2, jerk-limited robots): pass the goal so, then brake to
+        rest; ``sync``: "time" | "phase" | "none" (see
+        :meth:`trajgen.live.LiveTrajectory.move_to`)."""
+        return self._change("move_to", positions, duration, velocities=velocities,
+                            accelerations=accelerations, sync=sync)
 
-    def replace(self, keyframes):
+    def replace(self, keyframes, *, sync: str | None = None):
         """Replace the motion from the switch tick with ``keyframes`` [(time s from the
         switch tick or None, positions)], ending at rest; a keyframe's ``{joint: rad}``
         that leaves joints out holds them where the keyframe before (the first: the
         current goal) leaves them."""
-        return self._change("replace", keyframes)
+        return self._change("replace", keyframes, sync=sync)
+
+    def jog(self, velocities: npt.ArrayLike | dict, *, sync: str | None = None):
+        """Hold ``velocities`` (rad/s) until the next change, braking to rest in time for
+        the first joint limit in the way."""
+        return self._change("jog", velocities, sync=sync)
 
     def append(self, keyframes):
         """Extend the motion's tail with ``keyframes`` (times from the end of the tail)."""
         return self._change("append", keyframes)
 
-    def follow(self, positions: npt.ArrayLike | dict, stamp: float | None = None):
-        """One target of a stream (``stamp``: the sender's clock, s)."""
-        return self._change("follow", positions, stamp)
+    def follow(self, positions: npt.ArrayLike | dict, stamp: float | None = None, *,
+               follow_delay_s: float | None = None):
+        """One target of a stream (``stamp``: the sender's clock, s; ``follow_delay_s``:
+        the delay for this target, default chosen from the measured jitter)."""
+        return self._change("follow", positions, stamp, follow_delay_s=follow_delay_s)
 
     def stop(self):
         """Brake to rest within the limits along the current direction of motion."""

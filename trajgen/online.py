@@ -45,6 +45,8 @@ SYNCHRONIZATIONS = {"time": ruckig.Synchronization.Time,
 _HOLD_S = 1e-6
 #: the kind of a plan that brakes to rest first, the direct move leaving a joint limit
 BRAKE_THEN_MOVE = "brake_then_move"
+#: how much slower (relative) a plan Ruckig rounded past a limit is tried again
+_RETIME = (1e-6, 1e-4, 1e-3, 1e-2)
 #: a given duration this close to the least time (relative) is the least time
 _DURATION_RTOL = 1e-12
 
@@ -93,25 +95,26 @@ def to_cubic(trajectory: ruckig.Trajectory, *, joint_names=None, kind: str = "mo
         return PiecewiseCubic._checked(np.array([0.0, _HOLD_S]), c,
                                        joint_names=joint_names, kind=kind)
     merge = 8.0 * float(np.spacing(max(T, 1.0)))
+    # sorted (np.unique would import a numpy module on its first call: 0.15 s)
+    bounds = np.sort(np.concatenate([np.asarray(st, dtype=float) for st, _ in per_joint]))
     knots = [0.0]
-    for t in sorted({s for starts, _ in per_joint for s in starts}):
-        if t - knots[-1] > merge and T - t > merge:
+    for t in bounds[(bounds > merge) & (bounds < T - merge)].tolist():
+        if t - knots[-1] > merge:
             knots.append(t)
     knots.append(T)
     t = np.array(knots)
     mids = 0.5 * (t[:-1] + t[1:])
     c = np.empty((t.size - 1, 4, J))
     for j, (starts, states) in enumerate(per_joint):
-        idx = np.searchsorted(np.asarray(starts), mids, side="right") - 1
-        for k, i in enumerate(idx.tolist()):
-            p, v, a, jk = states[max(i, 0)]
-            dt = t[k] - starts[max(i, 0)]
-            c[k, 0, j] = p + dt * (v + dt * (0.5 * a + dt * jk / 6.0))
-            c[k, 1, j] = v + dt * (a + 0.5 * dt * jk)
-            c[k, 2, j] = 0.5 * (a + dt * jk)
-            c[k, 3, j] = jk / 6.0
-    return PiecewiseCubic._checked(t, np.ascontiguousarray(c), joint_names=joint_names,
-                                   kind=kind)
+        st = np.asarray(starts, dtype=float)
+        idx = np.maximum(np.searchsorted(st, mids, side="right") - 1, 0)
+        p, v, a, jk = np.asarray(states, dtype=float)[idx].T        # (K,) each
+        dt = t[:-1] - st[idx]
+        c[:, 0, j] = p + dt * (v + dt * (0.5 * a + dt * jk / 6.0))
+        c[:, 1, j] = v + dt * (a + 0.5 * dt * jk)
+        c[:, 2, j] = 0.5 * (a + dt * jk)
+        c[:, 3, j] = jk / 6.0
+    return PiecewiseCubic._checked(t, c, joint_names=joint_names, kind=kind)
 
 
 def _phases(pr) -> tuple[list, list]:
@@ -165,7 +168,8 @@ def _calculate(p0, v0, a0, vmax, amax, jmax, *, target_position=None, target_vel
     tr = ruckig.Trajectory(J)
     try:
         result = ruckig.Ruckig(J).calculate(inp, tr)
-    except RuntimeError as exc:                      # Ruckig's input validation
+    except (ruckig.RuckigError, RuntimeError, ValueError) as exc:   # invalid input, or a code
+        #                                              its Result enum lacks (-101: too long)
         result = exc
     if result not in (ruckig.Result.Working, ruckig.Result.Finished):
         raise InputError("no plan reaches this target within the limits", key=key,
@@ -216,6 +220,35 @@ def _target(value, J, key, bound, unit) -> np.ndarray:
         raise InputError("beyond the limit", key=f"{key}[{j}]", value=float(x[j]),
                          expected=f"within +-{bound[j]:g} {unit}")
     return x
+
+
+def _snap(T: float, want: float) -> float:
+    """Ruckig's duration T, or ``want`` where it is that to rounding (a duration asked
+    for is met exactly)."""
+    if T <= 0.0:
+        return _HOLD_S
+    return want if abs(T - want) <= 1e-9 * (1.0 + want) else T
+
+
+def _beyond(traj, vmax, amax, jmax) -> bool:
+    """``traj`` breaks a velocity, acceleration or jerk limit by more than the exact
+    checker's slack: the peaks of each segment in closed form (|a| is linear: its ends;
+    |v| quadratic: its ends and vertex; the jerk constant)."""
+    c = traj.coeffs                                            # (S, 4, J)
+    h = np.diff(traj.times)[:, None]
+    c1, c2, c3 = c[:, 1], c[:, 2], c[:, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_v = np.where(c3 != 0.0, -c2 / (3.0 * c3), 0.0)
+    s_v = np.clip(np.nan_to_num(s_v), 0.0, h)
+    v_peak = np.maximum.reduce([np.abs(c1), np.abs(c1 + (2.0 * c2 + 3.0 * c3 * h) * h),
+                                np.abs(c1 + (2.0 * c2 + 3.0 * c3 * s_v) * s_v)])
+    a_peak = np.maximum(np.abs(2.0 * c2), np.abs(2.0 * c2 + 6.0 * c3 * h))
+    slack = 1e-9
+    bad = np.any(v_peak > vmax * (1.0 + slack) + slack)
+    bad = bad or np.any(a_peak > amax * (1.0 + slack) + slack)
+    if jmax is not None:
+        bad = bad or np.any(np.abs(6.0 * c3) > jmax * (1.0 + slack) + slack)
+    return bool(bad)
 
 
 def _duration(duration):
@@ -314,19 +347,37 @@ def _plan_goal(state, goal, max_velocity, max_acceleration, max_jerk, lower, upp
         tr = _calculate(p, v, a, vmax, amax, jmax, target_position=g, target_velocity=vf,
                         target_acceleration=af, synchronization=sync)
         least = float(tr.duration)
+        T = least
         if min_T is not None and min_T > least * (1.0 + _DURATION_RTOL):
-            tr = _calculate(p, v, a, vmax, amax, jmax, target_position=g,
-                            target_velocity=vf, target_acceleration=af,
-                            minimum_duration=min_T, synchronization=sync)
-            T = float(tr.duration)
-            if abs(T - min_T) <= 1e-9 * (1.0 + min_T):
-                T = min_T                             # exactly the duration asked for
-            return to_cubic(tr, joint_names=joint_names, kind=kind, t_end=T), least
-        return to_cubic(tr, joint_names=joint_names, kind=kind,
-                        t_end=least if least > 0.0 else _HOLD_S), least
+            tr, T = _at_least(p, v, a, min_T), min_T
+        traj = to_cubic(tr, joint_names=joint_names, kind=kind,
+                        t_end=_snap(float(tr.duration), T))
+        # a state that can keep its limits (with jerk limits: the velocity its
+        # acceleration leads to within max_velocity too); else Ruckig's way back is best
+        inside = np.all(np.abs(v) <= vmax) and (jmax is None or (
+            np.all(np.abs(a) <= amax) and np.all(np.abs(v + a * np.abs(a) / (2.0 * jmax))
+                                                  <= vmax)))
+        if inside and _beyond(traj, vmax, amax, jmax):
+            # Ruckig's rounding past a limit (seen: 6e-4 rad/s over max_velocity on its
+            # own test distribution): the same move a little slower, up to 1 % longer
+            for stretch in _RETIME:
+                tr = _at_least(p, v, a, T * (1.0 + stretch))
+                again = to_cubic(tr, joint_names=joint_names, kind=kind,
+                                 t_end=_snap(float(tr.duration), T * (1.0 + stretch)))
+                if not _beyond(again, vmax, amax, jmax):
+                    info["retimed"] = stretch
+                    return again, least
+            raise Refused("Ruckig's plan leaves a velocity or acceleration limit by more "
+                          "than rounding, even 1 % slower", kind="move_to")
+        return traj, least
+
+    def _at_least(p, v, a, min_T):
+        return _calculate(p, v, a, vmax, amax, jmax, target_position=g, target_velocity=vf,
+                          target_acceleration=af, minimum_duration=min_T,
+                          synchronization=sync)
 
     traj, least = move(p0, v0, a0, dur)
-    info["least_time"] = least
+    info.setdefault("least_time", least)
     if dur is not None and dur < least * (1.0 - _DURATION_RTOL) and not late_ok:
         raise InputError("too short for the limits", key="duration", value=dur,
                          expected=f">= {least:.6g} s (the least time from this state)")

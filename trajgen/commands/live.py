@@ -2,7 +2,8 @@
 
 One JSON command per line comes in (stdin, a Unix socket with ``--socket PATH``, or TCP on
 localhost with ``--listen 127.0.0.1:PORT``), one JSON line answers each (see the README's
-"Live motion" and DESIGN.md): ``move_to``, ``replace``, ``append``, ``follow``, ``stop``,
+"Live motion", docs/live.md and DESIGN.md): ``move_to``, ``replace``, ``append``,
+``follow``, ``jog``, ``stop``,
 ``wait`` (the lockstep clock advances only by it; realtime: it waits for the ticks),
 ``state``, ``quit`` (end of input is quit).  A bad line (malformed JSON, an unknown command
 or key, a wrong joint count, a non-finite number, an unknown joint name, a change that
@@ -57,12 +58,14 @@ HELP = "stream a live session: JSON-line commands change the motion while it run
 #: the hosts --listen accepts: this machine only
 LOCAL_HOSTS = ("127.0.0.1", "localhost")
 #: commands and the keys each takes besides "cmd"
-COMMANDS = {"move_to": ("positions", "duration"), "replace": ("keyframes",),
-            "append": ("keyframes",), "follow": ("positions", "stamp"), "stop": (),
+COMMANDS = {"move_to": ("positions", "duration", "velocities", "accelerations", "sync"),
+            "replace": ("keyframes", "sync"), "append": ("keyframes",),
+            "follow": ("positions", "stamp", "follow_delay_s"),
+            "jog": ("velocities", "sync"), "stop": (),
             "wait": ("ticks",), "state": (), "quit": ()}
 #: the key each command cannot do without
 REQUIRED = {"move_to": "positions", "replace": "keyframes", "append": "keyframes",
-            "follow": "positions", "wait": "ticks"}
+            "follow": "positions", "jog": "velocities", "wait": "ticks"}
 #: the longest line a client may send (bytes)
 MAX_LINE = 1 << 20
 #: a client with more unread reply bytes than this is dropped
@@ -256,16 +259,22 @@ class Session:
                 "delayed": bool(sw.delayed), "note": sw.note, "duration": _number(sw.duration)}
 
     def _move_to(self, r):
-        return self._switch("move_to", self.arm.move_to(r["positions"], r.get("duration")))
+        return self._switch("move_to", self.arm.move_to(
+            r["positions"], r.get("duration"), velocities=r.get("velocities"),
+            accelerations=r.get("accelerations"), sync=r.get("sync")))
 
     def _replace(self, r):
-        return self._switch("replace", self.arm.replace(r["keyframes"]))
+        return self._switch("replace", self.arm.replace(r["keyframes"], sync=r.get("sync")))
+
+    def _jog(self, r):
+        return self._switch("jog", self.arm.jog(r["velocities"], sync=r.get("sync")))
 
     def _append(self, r):
         return self._switch("append", self.arm.append(r["keyframes"]))
 
     def _follow(self, r):
-        return self._switch("follow", self.arm.follow(r["positions"], r.get("stamp")))
+        return self._switch("follow", self.arm.follow(r["positions"], r.get("stamp"),
+                                                      follow_delay_s=r.get("follow_delay_s")))
 
     def _stop(self, r):
         return self._switch("stop", self.arm.stop())

@@ -218,6 +218,15 @@ def test_the_numeric_core_imports_only_numpy_and_trajgen_errors():
     assert not offences, "\n".join(offences)
 
 
+def test_only_the_online_planner_and_the_jerk_limited_timing_import_ruckig():
+    # issue 21: the numeric core's "numpy only" gives way there and nowhere else
+    modules = _modules()
+    users = sorted(name for name, path in modules.items()
+                   if any(t.split(".")[0] == "ruckig" for t in _runtime_imports(path)))
+    assert set(users) <= {"trajgen.online", "trajgen.timing"}, users
+    assert "trajgen.online" in users
+
+
 def test_importing_trajgen_and_its_cli_loads_nothing_numeric():
     # the console entry installs its signal handlers before numpy loads (trajgen.signals):
     # the package's names load on first use (PEP 562), the verbs in build_parser

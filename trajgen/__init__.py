@@ -42,7 +42,7 @@ _EXPORTS = {
     "trajgen.retiming": ("retime",),
     "trajgen.timing": ("plan_times",),
     "trajgen.live": ("LiveTrajectory", "Refused", "State", "Switch", "plan_stop",
-                     "plan_to_goal"),
+                     "plan_to_goal", "plan_to_goal_jerk", "plan_to_velocity"),
     "trajgen.live_stream": ("Arm", "ArmState", "LiveStreamer", "StreamFault", "live"),
 }
 #: name -> (module, the name there)
@@ -60,6 +60,7 @@ __all__ = [
     "PiecewisePolynomial", "PiecewiseQuintic",
     "c2_spline", "catmull_rom", "hermite", "linear", "monotone", "plan_times", "retime",
     "LiveTrajectory", "Refused", "State", "Switch", "plan_stop", "plan_to_goal",
+    "plan_to_goal_jerk", "plan_to_velocity",
 ]
 
 
@@ -116,7 +117,7 @@ if TYPE_CHECKING:  # what type checkers and editors see: the names, eagerly
                                  nlerp, slerp)
     from trajgen.keyframes import KeyframeController
     from trajgen.live import (LiveTrajectory, Refused, State, Switch, plan_stop,
-                              plan_to_goal)
+                              plan_to_goal, plan_to_goal_jerk, plan_to_velocity)
     from trajgen.live_stream import Arm, ArmState, LiveStreamer, StreamFault, live
     from trajgen.piecewise import PiecewiseCubic, PiecewisePolynomial, PiecewiseQuintic
     from trajgen.repair import TangentChange, repair_overshoot

@@ -1086,8 +1086,7 @@ class LiveTrajectory:
         target was due (or ``follow_gap_s`` after it was sent, if sooner), then brakes to
         rest, so a stream that stops ends at rest with no timer.  A plan that breaks a limit holds
         the reference's velocity instead of its acceleration; failing that the target is
-        reached as fast as the limits allow (Ruckig's move, moving on at the stream's
-        velocity, or at rest), the lag reported.  ``arrived``: the tick the target arrived at."""
+        reached at rest as fast as the limits allow (Ruckig's move), the lag reported.  ``arrived``: the tick the target arrived at."""
         goal, stamp, delay = follow
         t_switch = switch / self.rate
         arrival = arrived / self.rate
@@ -1096,21 +1095,26 @@ class LiveTrajectory:
         late = fstate.get("late", []) + [max(arrival - t_sent, 0.0)]
         fstate["late"] = late[-FOLLOW_WINDOW:]
         D = self._choose_delay(fstate, delay)
+        # targets within two ticks of the new one are replaced by it: no velocity is
+        # estimated across a gap the stream's clock cannot resolve
         recent = [(t, q) for t, q in fstate.get("recent", [])
-                  if t < t_sent and t_sent - t < self.follow_gap_s]
+                  if t < t_sent - 2.0 / self.rate and t_sent - t < self.follow_gap_s]
         recent = (recent + [(t_sent, goal)])[-3:]
         fstate["recent"] = recent
         interval = t_sent - recent[-2][0] if len(recent) > 1 else 1.0 / 30.0
         blend = min(max(interval, 2.0 / self.rate), 0.2)
+        # the stream has stopped: brake once 1.5 intervals pass after the target was due
+        # with no other (or follow_gap_s after it was sent, if sooner); a lone target (no
+        # stream yet) is gone to, and held
+        t_stop = min(t_sent + self.follow_gap_s, t_sent + D + 1.5 * interval)
+        t_stop = max(t_stop, t_switch + 2.0 / self.rate)
+        single = len(recent) == 1
         last = None
         for n, H in enumerate(m * blend for m in _FOLLOW_BLEND):
             # join the reference H after the switch (sooner and sooner: gentle first)
             t1 = max(t_switch + H, t_sent + D)
             q1, v1, a1 = self._reference(recent, t1 - D)
-            # the stream has stopped: brake once 1.5 intervals pass after the target was
-            # due with no other (or follow_gap_s after it was sent, if sooner)
-            t_end = min(t_sent + self.follow_gap_s, t_sent + D + 1.5 * interval)
-            t_end = max(t_end, t_switch + 2.0 / self.rate)
+            t_end = max(t_stop, t1) if single else t_stop
             for acc in ((a1, np.zeros(self.J)) if np.any(a1) and n == 0 else (a1,)):
                 try:
                     traj, took = self._follow_segment(state, t1 - t_switch, q1, v1, acc,
@@ -1148,6 +1152,7 @@ class LiveTrajectory:
                 if reach.duration > 2.0 * (t1 - t_switch) + _FOLLOW_LATE_S:
                     raise Refused(f"the reference is {reach.duration:.3g} s away",
                                   kind="follow")
+                t_end = max(t_stop, t_switch + reach.duration) if single else t_stop
                 traj, took = self._follow_segment(state, reach.duration, q1, v1, a1,
                                                   t_end - t_switch - reach.duration,
                                                   lead=reach, predict=interval)
@@ -1159,32 +1164,19 @@ class LiveTrajectory:
             lag = D + max(0.0, took - (t1 - t_switch))
             return self._followed(fstate, traj, D, t_switch + took, goal, v1, lag, "")
         # Too fast for the reference: to the target as fast as the limits allow.
-        v_t = np.clip(self._reference(recent, t_sent)[1], -self.vmax, self.vmax)
-        best = None
-        for v_goal in (v_t, np.zeros(self.J)):
-            try:
-                reach = self._goal_plan(state, goal, None, "follow", velocity=v_goal,
-                                        brake_after=False)
-                h = reach.duration
-                traj, _ = self._follow_segment(state, h, goal, v_goal, np.zeros(self.J),
-                                               max(0.0, t_sent + self.follow_gap_s
-                                                   - t_switch - h), lead=reach)
-                self._prove(traj, state, "follow")
-            except (Refused, InputError) as e:
-                last = e
-                continue
-            if best is None or h < best[1]:          # the sooner of the two
-                best = (traj, h, v_goal)
-            if h <= 2.0 * blend + _FOLLOW_LATE_S:
-                break                                # soon enough: not at rest too
-        if best is not None:
-            traj, h, v_goal = best
-            lag = t_switch + h - t_sent
+        # Too fast for the reference: to the target at rest as fast as the limits allow
+        # (a stream that goes on catches up from there).
+        try:
+            reach = self._goal_plan(state, goal, None, "follow")
+            self._prove(reach, state, "follow")
+        except (Refused, InputError) as e:
+            last = e
+        else:
+            h = reach.duration
             why = f" ({last.reason if isinstance(last, Refused) else last})" if last else ""
-            how = "moving on" if np.any(v_goal) else "at rest"
-            note = (f": the target is too fast, reached {how} as fast as the limits allow"
-                    f"{why}")
-            return self._followed(fstate, traj, D, t_switch + h, goal, v_goal, lag, note)
+            note = f": the target is too fast, reached at rest as fast as the limits allow{why}"
+            return self._followed(fstate, reach, D, t_switch + h, goal, np.zeros(self.J),
+                                  t_switch + h - t_sent, note)
         raise last if isinstance(last, Refused) else Refused(str(last), kind="follow")
 
     def _quick_reject(self, traj) -> None:

@@ -301,7 +301,7 @@ def plan_times_ms(robot, rng, n, rate=500.0):
     """Seconds each accepted change took to plan and prove (lockstep, moving states)."""
     lt = LiveTrajectory(robot, rate, middle(rng, robot))
     k = 0
-    out = {"move_to": [], "jog": [], "follow": []}
+    out = {"move_to": [], "jog": [], "follow": [], "ruckig": []}
     for i in range(n):
         for _ in range(int(rng.integers(5, 40))):
             lt.setpoint(k)
@@ -311,7 +311,14 @@ def plan_times_ms(robot, rng, n, rate=500.0):
             if kind == "jog":
                 lt.jog(rng.uniform(-0.3, 0.3, robot.n_joints) * robot.max_velocity)
             else:
-                lt.move_to(middle(rng, robot))
+                goal = middle(rng, robot)
+                st = lt.state(lt.last_tick + lt.lookahead_ticks)
+                t0 = time.perf_counter()           # the peer: Ruckig's plan alone
+                ruckig_plan(st.position, st.velocity, st.acceleration, robot.max_velocity,
+                            robot.max_acceleration, lt.jmax, goal=goal,
+                            vf=np.zeros(robot.n_joints), af=np.zeros(robot.n_joints))
+                out["ruckig"].append(time.perf_counter() - t0)
+                lt.move_to(goal)
         except Refused:
             continue
         out[kind].append(lt.plan_seconds[-1])
@@ -404,9 +411,13 @@ def main(argv=None):
         times = plan_times_ms(rb, np.random.default_rng(args.seed), 300)
         parts = ", ".join(f"{k} p50 {np.percentile(v, 50) * 1e3:.2f} / p99 "
                           f"{np.percentile(v, 99) * 1e3:.2f} ms" for k, v in times.items()
-                          if v.size)
+                          if v.size and k != "ruckig")
+        r50, r99 = np.percentile(times["ruckig"], [50, 99])
+        m50, m99 = np.percentile(times["move_to"], [50, 99])
         print(f"4. plan and prove, {label}: {parts} (look-ahead "
-              f"{DEFAULT_LOOKAHEAD_S * 1e3:.0f} ms)")
+              f"{DEFAULT_LOOKAHEAD_S * 1e3:.0f} ms); Ruckig's plan alone p50 "
+              f"{r50 * 1e3:.3f} / p99 {r99 * 1e3:.3f} ms: move_to {m50 / r50:.0f}x / "
+              f"{m99 / r99:.0f}x it")
         for rate in (200.0, 500.0):
             share, delayed, refused = made_switch(rb, np.random.default_rng(args.seed),
                                                   rate, 100)

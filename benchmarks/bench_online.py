@@ -27,6 +27,18 @@
    and 500 Hz, the share of move_to changes that made their switch tick.
 
     python benchmarks/bench_online.py [--seed S] [--n N]
+
+Measured here (seed 2026, --n 2000, 2 CPUs shared, load 5): 1. jerk-limited 1937 direct
+plans, median and worst 1.000000000x Ruckig, 0 brake-then-move, 63 refused (the brake
+alone leaves a joint limit, or the target state needs to pass one), 12 skipped; without
+jerk limit 1997 direct, 1.000000000x, 1 brake-then-move (1.001x), 3 refused; dense
+sampling 0 limit violations, 0 velocity / acceleration jumps; the exact checker finds
+nothing in any plan from a state within the limits.  2. every example's duration equals
+Ruckig's (01/02 3.438711 s, 05 1.5 s, 06 1.229153 s, 07 5 s and 3.893388 s at rest).
+3. follow lag 30 ms both ways (main 105 / 299 ms, linear interpolation 39 ms), RMS jerk
+0.78x main's without jerk limits, 0.15x with (seeds 1-4: lag 29-30 ms, RMS jerk 7-14
+rad/s^3 either way).  4. plan and prove p99 6.7-14.7 ms (look-ahead 20 ms), 100 % of
+move_to on time at 200 and 500 Hz; at load 11 the p99 rose to 22-47 ms.
 """
 
 from __future__ import annotations

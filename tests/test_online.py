@@ -320,3 +320,26 @@ def test_the_protocols_new_fields_over_trajgen_live():
     assert follow["ok"] and "delay 50.0 ms" in follow["note"], follow
     summary = replies[-1]
     assert summary["event"] == "summary" and summary["events"]["refusals"] == 3
+
+
+def test_a_plan_in_the_way_of_a_joint_limit_brakes_first_then_moves():
+    # a case of Ruckig's position-second-random-3 distribution (bench_online's seed)
+    p0 = np.array([5.5541672905437895, -2.3414986201992374, -4.706528435014567])
+    v0 = np.array([0.06562317127251266, 1.4006388660463878, 1.7121008235823645])
+    g = np.array([-0.7680275473556228, 9.943342626888883, -1.2777050410210569])
+    vf = np.array([1.3918424271927603, 0.0, -0.9596133677713857])
+    vmax = np.array([2.211766376821246, 0.3095691604979054, 11.918135458807624])
+    amax = np.array([1.392713076856064, 12.662388267842122, 15.541763576175507])
+    st = State(p0, v0, np.zeros(3))
+    direct = plan_to_goal(st, g, vmax, amax, target_velocity=vf, synchronization="phase")
+    rep = check_trajectory(direct, -12.0, 12.0, brackets=False)
+    assert [v for v in rep.violations if v.kind == "position"]     # Ruckig's: out
+    info = {}
+    traj = plan_to_goal(st, g, vmax, amax, -12.0, 12.0, target_velocity=vf,
+                        synchronization="phase", info=info)
+    assert info["brake_then_move"] and traj.kind == "brake_then_move"
+    rep = check_trajectory(traj, -12.0, 12.0, brackets=False)
+    assert not [v for v in rep.violations if v.kind == "position"]
+    np.testing.assert_allclose(traj(traj.t_end), g, atol=1e-9)
+    np.testing.assert_allclose(traj(traj.t_end, 1), vf, atol=1e-9)
+    assert direct.duration <= traj.duration <= 1.01 * direct.duration

@@ -343,3 +343,21 @@ def test_a_plan_in_the_way_of_a_joint_limit_brakes_first_then_moves():
     np.testing.assert_allclose(traj(traj.t_end), g, atol=1e-9)
     np.testing.assert_allclose(traj(traj.t_end, 1), vf, atol=1e-9)
     assert direct.duration <= traj.duration <= 1.01 * direct.duration
+
+
+def test_replace_passes_its_last_keyframe_at_the_velocities_given():
+    robot = load_robot(ROBOT)                        # no jerk limits
+    lt = LiveTrajectory(robot, 200.0, 0.5 * (robot.lower + robot.upper))
+    a = np.array([0.2, -0.1, 0.1, 0.0, 0.1, 0.0])
+    b = np.array([0.4, -0.2, 0.25, 0.1, 0.15, 0.0])
+    vel = np.array([0.3, 0.0, 0.0, 0.0, -0.2, 0.0])
+    lt.replace([{"positions": a}, {"positions": b, "velocities": vel}])
+    traj = lt._pieces[-1].traj
+    k = int(np.argmin(np.abs(traj.times - np.array(
+        [t for t in traj.times if np.allclose(traj(t), b, atol=1e-9)][:1] or [np.nan]))))
+    t_b = traj.times[k]
+    np.testing.assert_allclose(traj(t_b), b, atol=1e-9)
+    np.testing.assert_allclose(traj(t_b, 1), vel, atol=1e-9)
+    np.testing.assert_allclose(traj(traj.t_end, 1), 0.0, atol=1e-12)   # braked after it
+    with pytest.raises(InputError, match="only the last keyframe"):
+        lt.replace([{"positions": a, "velocities": vel}, {"positions": b}])

@@ -675,9 +675,11 @@ class LiveTrajectory:
         if vel is not None or acc is not None or sync != "time":
             if len(pos) == 1:
                 return self._move_plan(state, pos[0], times[0], vel, acc, sync)
-            raise Refused("velocities, accelerations or sync on a replace of several "
-                          "keyframes: not supported yet (one keyframe, or move_to, "
-                          "takes them)", kind=kind)
+            if self.jmax is not None or acc is not None or sync != "time":
+                raise Refused("velocities with jerk limits, accelerations or sync on a "
+                              "replace of several keyframes: not supported yet (one "
+                              "keyframe, or move_to, takes them)", kind=kind)
+            return self._keyframe_plan(state, times, pos, kind, end_velocity=vel), ""
         return self._keyframe_plan(state, times, pos, kind), ""
 
     # ------------------------------------------------------------------ planning
@@ -904,11 +906,13 @@ class LiveTrajectory:
         except Refused as e:
             raise Refused(e.reason, kind=kind) from None
 
-    def _keyframe_plan(self, state, times, pos, kind):
+    def _keyframe_plan(self, state, times, pos, kind, end_velocity=None):
         """Hermite through [switch state, keyframes]: the first tangent is the state's
         velocity, inner ones Catmull-Rom from the timed neighbours, the last zero.
         Untimed keyframes are timed by the limits (plan_times on the waypoints) and the
-        segments that break a limit are stretched until the exact checker passes."""
+        segments that break a limit are stretched until the exact checker passes.
+        ``end_velocity`` (J,) (no jerk limits, several keyframes): the last tangent, then
+        a brake to rest beyond the last keyframe."""
         if len(pos) == 1 and times[0] is None:
             return self._goal_plan(state, pos[0], None, kind)
         if len(pos) == 1:
@@ -934,15 +938,15 @@ class LiveTrajectory:
             prev = t
         tt = np.array([0.0] + t_abs)
         if not any(free):
-            return self._hermite(tt, p, state.velocity)
+            return self._braked(self._hermite(tt, p, state.velocity, end_velocity), kind)
         for round_ in range(24):
-            traj = self._hermite(tt, p, state.velocity)
+            traj = self._hermite(tt, p, state.velocity, end_velocity)
             ratio = self._segment_ratios(traj, tt)
             worst = float(ratio.max())
             if worst <= 1.0:
                 if position_breach(traj, self.lower, self.upper):
                     break                        # swings past a joint limit: stop at each
-                return traj
+                return self._braked(traj, kind)
             h = np.diff(tt)
             # First the segments that break a limit, each by its own factor; then (the
             # tangents couple neighbours) every untimed segment by the worst factor.
@@ -952,7 +956,7 @@ class LiveTrajectory:
             tt = np.concatenate([[0.0], np.cumsum(h)])
         # Not proven by stretching, or past a joint limit: stop at every keyframe instead
         # (always within the limits from a state that can brake within them).
-        return self._chain(state, pos, kind)
+        return self._chain(state, pos, kind, end_velocity)
 
     def _jerk_keyframe_plan(self, state, times, pos, kind):
         """Jerk-limited through keyframes: the acceleration ramped to zero (as
@@ -1028,12 +1032,16 @@ class LiveTrajectory:
                           f"(reachable at {at[i] + t_lead:.4g} s at the earliest)", kind=kind)
         return plan.trajectory
 
-    def _chain(self, state, pos, kind):
-        """Time-optimal moves from the state to each keyframe in turn, at rest at each."""
+    def _chain(self, state, pos, kind, end_velocity=None):
+        """Time-optimal moves from the state to each keyframe in turn, at rest at each
+        (the last at ``end_velocity``, then braked to rest, where given)."""
         parts = []
         st = state
-        for q in pos:
-            tr = self._goal_plan(st, q, None, kind)
+        for i, q in enumerate(pos):
+            if i == len(pos) - 1 and end_velocity is not None:
+                tr = self._goal_plan(st, q, None, kind, velocity=end_velocity)
+            else:
+                tr = self._goal_plan(st, q, None, kind)
             parts.append(tr)
             st = State(tr(tr.t_end), np.zeros(self.J), np.zeros(self.J))
         times, coeffs, t0 = [0.0], [], 0.0
@@ -1044,12 +1052,26 @@ class LiveTrajectory:
         return PiecewiseCubic(np.array(times), np.concatenate(coeffs),
                               joint_names=self.joint_names, kind=kind)
 
-    def _hermite(self, tt, p, v0):
+    def _braked(self, traj, kind):
+        """``traj``, and where it ends moving, each joint's brake to rest after it;
+        Refused where that brake leaves a joint limit."""
+        end = end_state(traj)
+        if not np.any(end.velocity != 0.0):
+            return traj
+        brake = plan_brake(State(end.position, end.velocity, np.zeros(self.J)), self.amax,
+                           joint_names=self.joint_names)
+        whole = joined([traj, brake], self.joint_names, kind)
+        bad = position_breach(whole, self.lower, self.upper)
+        if bad:
+            raise Refused(f"braking after the last keyframe's velocity: {bad}", kind=kind)
+        return whole
+
+    def _hermite(self, tt, p, v0, v_end=None):
         m = np.zeros_like(p)
         if p.shape[0] > 2:
             m[1:-1] = (p[2:] - p[:-2]) / (tt[2:] - tt[:-2])[:, None]
         m[0] = v0
-        m[-1] = 0.0
+        m[-1] = 0.0 if v_end is None else v_end
         np.clip(m, -self.vmax, self.vmax, out=m)
         return hermite(tt, p, m, joint_names=self.joint_names)
 

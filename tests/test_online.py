@@ -361,3 +361,26 @@ def test_replace_passes_its_last_keyframe_at_the_velocities_given():
     np.testing.assert_allclose(traj(traj.t_end, 1), 0.0, atol=1e-12)   # braked after it
     with pytest.raises(InputError, match="only the last keyframe"):
         lt.replace([{"positions": a, "velocities": vel}, {"positions": b}])
+
+
+def test_the_closed_form_limit_test_agrees_with_the_exact_checker():
+    # online._beyond decides whether Ruckig's plan is retimed: it must see what the exact
+    # checker sees (velocity, acceleration, jerk), on curves near and past the limits
+    from trajgen.online import _beyond
+    from trajgen.piecewise import PiecewiseCubic
+    rng = np.random.default_rng(12)
+    seen = {True: 0, False: 0}
+    for _ in range(300):
+        S, J = 4, 2
+        c = rng.normal(0.0, 1.0, (S, 4, J))
+        times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.2, 1.0, S))])
+        traj = PiecewiseCubic(times, c)
+        t = np.linspace(0.0, traj.duration, 4001)
+        vmax = np.abs(traj(t, 1)).max(axis=0) * rng.uniform(0.985, 1.3, J)
+        amax = np.abs(traj(t, 2)).max(axis=0) * rng.uniform(0.985, 1.3, J)
+        jmax = np.abs(6.0 * c[:, 3]).max(axis=0) * rng.uniform(0.985, 1.3, J)
+        rep = check_trajectory(traj, None, None, vmax, amax, brackets=False, max_jerk=jmax)
+        exact = any(v.kind in ("velocity", "acceleration", "jerk") for v in rep.hard)
+        assert _beyond(traj, vmax, amax, jmax) == exact
+        seen[exact] += 1
+    assert min(seen.values()) > 30

@@ -629,12 +629,13 @@ class LiveTrajectory:
         return Switch("stop", int(tick), False, note, traj.duration)
 
     def follow(self, positions, stamp=None, *, follow_delay_s=None) -> Switch:
-        """One target of a stream: reached ``follow_delay_s`` after it was sent (its
-        ``stamp`` s on the sender's clock, mapped to ours by the smallest seen offset, or
-        its arrival), arriving with the stream's velocity (the slope from the previous
-        target), then coasting until ``follow_gap_s`` after it and braking to rest, so a
-        stream that stops ends at rest with no timer.  A target too fast to meet in time
-        is reached as fast as the limits allow (at rest) and the lag is reported."""
+        """One target of a stream: passed through D after it was sent (its ``stamp`` s
+        on the sender's clock, mapped to ours by the smallest recent offset, or its
+        arrival), with the velocity the stream gives there (:meth:`_follow_plan`); D is
+        ``follow_delay_s`` (this target's, kept for the stream; else the session's; else
+        chosen from the measured jitter).  When the stream stops the arm brakes to rest
+        with no timer.  A target too fast to meet in time is reached at rest as fast as
+        the limits allow and the lag is reported."""
         def parse():
             try:
                 goal = self._positions(positions, "positions", self.current_goal())

@@ -525,6 +525,8 @@ class Arm:
             if not self._streamer.finished:     # braking after a stall: still logged
                 self.trajectory.record_refusal(kind, str(exc))
             raise
+        # the new keyword arguments only where given: an old call is made as before
+        options = {k: v for k, v in options.items() if v is not None}
         with self._streamer.command_priority():
             self._streamer.between_ticks()
             return getattr(self.trajectory, kind)(*args, **options)

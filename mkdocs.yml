@@ -40,6 +40,7 @@ nav:
   - The emulator and a real Dynamixel bus: dynamixel.md
   - Live motion and its protocol:
       - The protocol: live.md
+      - The online planner: live-planner.md
       - Realtime scheduling: live-realtime.md
   - Teaching: teach.md
   - Tool space: tool-space.md

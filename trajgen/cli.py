@@ -1,7 +1,7 @@
 """`trajgen` command line: one verb per module in :mod:`trajgen.commands`.
 
-Each command module exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and
-``run(args) -> int``.  Errors derived from :class:`trajgen.errors.TrajgenError` become a
+Each command module exposes ``add_arguments(parser)`` and ``run(args) -> int``; its
+name and one-line help are in :data:`COMMANDS`.  Errors derived from :class:`trajgen.errors.TrajgenError` become a
 single ``trajgen: error: ...`` line on stderr and the error's exit code (2 for bad input),
 never a traceback; with ``--json`` stdout also gets one object, ``{"ok": false, "error":
 ..., "exit_code": ...}``, so a script reading it always gets one.  Command-line mistakes
@@ -20,20 +20,36 @@ import sys
 from trajgen import __version__, signals
 from trajgen.errors import TrajgenError
 
-# Order is the order of `trajgen --help`.  A new verb is a new module plus one entry here.
-COMMAND_MODULES = [
-    "trajgen.commands.check",
-    "trajgen.commands.plot",
-    "trajgen.commands.run",
-    "trajgen.commands.live",
-    "trajgen.commands.emulate",
-    "trajgen.commands.teach",
-    "trajgen.commands.edit",
-    "trajgen.commands.scan",
-    "trajgen.commands.bus_budget",
-    "trajgen.commands.export",
-    "trajgen.commands.dataset",
+# Order is the order of `trajgen --help`: the verb, its module, its one-line help.  A new
+# verb is a new module plus one entry here.  The help lives here, not in the module, so
+# that `trajgen --help` and `trajgen --version` import no verb (and with them numpy and
+# MuJoCo: most of a second); a command line imports only the verb it names.
+COMMANDS = [
+    ("check", "trajgen.commands.check",
+     "exact overshoot and limit check of a motion (exit 0 clean, 1 violation, 2 bad input)"),
+    ("plot", "trajgen.commands.plot",
+     "draw position, velocity and acceleration per joint, with limits and overshoot"),
+    ("run", "trajgen.commands.run",
+     "stream a checked motion to a backend (default: the simulated arm), report tracking"),
+    ("live", "trajgen.commands.live",
+     "stream a live session: JSON-line commands change the motion while it runs"),
+    ("emulate", "trajgen.commands.emulate",
+     "serve the emulated Dynamixel chain(s) of a robot config on ptys (the path on line "
+     "1; NAME PATH per bus for several buses)"),
+    ("teach", "trajgen.commands.teach",
+     "move the arm by hand and capture keyframes (or --auto) into a checked motion file"),
+    ("edit", "trajgen.commands.edit",
+     "edit a motion's keyframe curves in the browser, checked as you drag"),
+    ("scan", "trajgen.commands.scan", "list the servos on a Dynamixel bus: ids, models, firmware"),
+    ("bus-budget", "trajgen.commands.bus_budget",
+     "wire time per control cycle and the highest rate, for N servos at a baud rate"),
+    ("export", "trajgen.commands.export",
+     "write a motion as a ROS 2 JointTrajectory (echo YAML or a bag folder)"),
+    ("dataset", "trajgen.commands.dataset",
+     "LeRobot datasets (v3.0): import an episode as a motion, check every episode"),
 ]
+#: the verbs' modules, in help order
+COMMAND_MODULES = [module for _, module, _ in COMMANDS]
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -64,16 +80,26 @@ class ArgumentParser(argparse.ArgumentParser):
         return namespace
 
 
-def build_parser() -> ArgumentParser:
+def build_parser(only: str | None = None) -> ArgumentParser:
+    """The whole command line's parser; with ``only`` (a verb) the other verbs are
+    listed with their help but their modules are not imported, nor their options added
+    (what a command line needs: see :func:`named_verb`)."""
     parser = ArgumentParser(prog="trajgen", description="Plan, check and stream servo trajectories.")
     parser.add_argument("--version", action="version", version=f"trajgen {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module_name in COMMAND_MODULES:
-        module = importlib.import_module(module_name)
-        cmd = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
-        module.add_arguments(cmd)
-        cmd.set_defaults(handler=module.run, verb_parser=cmd)
+    for name, module_name, text in COMMANDS:
+        cmd = sub.add_parser(name, help=text, description=text)
+        if only is None or name == only:
+            module = importlib.import_module(module_name)
+            module.add_arguments(cmd)
+            cmd.set_defaults(handler=module.run, verb_parser=cmd)
     return parser
+
+
+def named_verb(argv: list[str]) -> str:
+    """The verb a command line names: its first word not an option ("" for none, as in
+    ``trajgen --version``).  The top-level parser's only options take no value."""
+    return next((arg for arg in argv if not arg.startswith("-")), "")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,8 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     the answer's status; with ``argv`` (a test, a script) the signal handlers it installs
     are put back on return."""
     process = argv is None
-    # First, before any numeric module loads (build_parser imports every verb, and with
-    # them numpy and MuJoCo: most of a command's first half second): SIGINT / SIGTERM
+    # First, before any numeric module loads (build_parser imports the verb, and with
+    # it numpy and MuJoCo: most of a command's first half second): SIGINT / SIGTERM
     # from here on end the command as 130 / 143, never a traceback or a bare -15.
     saved = signals.install()
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -121,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _command(argv: list[str]) -> int:
-    parser = build_parser()
+    parser = build_parser(only=named_verb(argv))
     ArgumentParser.json_errors = "--json" in argv
     try:
         args = parser.parse_args(argv)

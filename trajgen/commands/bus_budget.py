@@ -39,8 +39,6 @@ from trajgen.backends.dynamixel.budget import (DEFAULT_READ_EVERY, HEALTH_BYTES,
 if TYPE_CHECKING:
     from trajgen.backends.dynamixel import BusBudget
 
-NAME = "bus-budget"
-HELP = "wire time per control cycle and the highest rate, for N servos at a baud rate"
 
 _READS = (("sync_read", "Sync Read", False), ("fast_sync_read", "Fast Sync Read", True))
 #: what ``run_rate_hz`` takes for granted when only a servo count is given

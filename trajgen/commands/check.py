@@ -20,8 +20,6 @@ from trajgen.gate import Gated, check_motion, pass_gate
 from trajgen.motion import load_motion, write_motion
 from trajgen.repair import TangentChange
 
-NAME = "check"
-HELP = "exact overshoot and limit check of a motion (exit 0 clean, 1 violation, 2 bad input)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

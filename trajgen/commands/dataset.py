@@ -31,8 +31,6 @@ from trajgen.commands.outputs import check_outputs
 from trajgen.errors import InputError
 from trajgen.gate import MAX_TOLERANCE
 
-NAME = "dataset"
-HELP = "LeRobot datasets (v3.0): import an episode as a motion, check every episode"
 #: what a sampled check is, said wherever its result is
 SAMPLED = ("sampled: central differences of the recorded frames at the dataset's fps, "
            "not trajgen's exact check (--fit adds that, on the fitted curve)")

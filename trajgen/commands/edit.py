@@ -27,8 +27,6 @@ from trajgen.commands.live import parse_listen
 from trajgen.commands.outputs import check_outputs
 from trajgen.errors import ConfigError, InputError
 
-NAME = "edit"
-HELP = "edit a motion's keyframe curves in the browser, checked as you drag"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -31,9 +31,6 @@ from sim.dynamixel.shared_shafts import shared_mujoco
 from trajgen.errors import ConfigError, InputError
 from trajgen.robot import Robot, load_robot
 
-NAME = "emulate"
-HELP = ("serve the emulated Dynamixel chain(s) of a robot config on ptys (the path on line "
-        "1; NAME PATH per bus for several buses)")
 DEFAULT_BAUD = 1_000_000
 
 

@@ -27,8 +27,6 @@ from trajgen.commands.outputs import check_outputs
 from trajgen.errors import InputError
 from trajgen.gate import pass_gate
 
-NAME = "export"
-HELP = "write a motion as a ROS 2 JointTrajectory (echo YAML or a bag folder)"
 FORMATS = ("ros2",)
 
 

@@ -51,8 +51,6 @@ from trajgen.log import TickLog, live_log_paths
 from trajgen.robot import load_robot
 from trajgen.stream import Interrupted, StopSignals
 
-NAME = "live"
-HELP = "stream a live session: JSON-line commands change the motion while it runs"
 
 #: the hosts --listen accepts: this machine only
 LOCAL_HOSTS = ("127.0.0.1", "localhost")

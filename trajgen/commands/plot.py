@@ -16,8 +16,6 @@ from trajgen.commands.outputs import check_outputs
 from trajgen.errors import InputError
 from trajgen.gate import Gated, pass_gate
 
-NAME = "plot"
-HELP = "draw position, velocity and acceleration per joint, with limits and overshoot"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

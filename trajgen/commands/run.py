@@ -41,8 +41,6 @@ from trajgen.log import TickLog
 from trajgen.robot import Robot
 from trajgen.stream import Interrupted, StopSignals, StreamResult, Streamer
 
-NAME = "run"
-HELP = "stream a checked motion to a backend (default: the simulated arm), report tracking"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -15,8 +15,6 @@ import math
 
 from trajgen.errors import InputError, TrajgenError
 
-NAME = "scan"
-HELP = "list the servos on a Dynamixel bus: ids, models, firmware"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

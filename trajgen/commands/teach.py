@@ -51,8 +51,6 @@ from trajgen.stream import Interrupted, StopSignals
 from trajgen.teach import (FIT_KINDS, Recording, ScriptedKeys, TerminalKeys, fit_keyframes,
                            load_keys, record, write_taught)
 
-NAME = "teach"
-HELP = "move the arm by hand and capture keyframes (or --auto) into a checked motion file"
 #: plain output: one line of positions per this many seconds of teaching
 PLAIN_EVERY_S = 0.5
 

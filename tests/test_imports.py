@@ -21,6 +21,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("trajgen", "sim")
 #: all of trajgen that sim/ may import
@@ -258,3 +260,60 @@ print("ok")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, timeout=120)
     assert out.stdout.strip() == "ok", out.stderr
+
+
+#: what `trajgen --version` / `--help` must not load: the numeric stack and every verb
+HEAVY = ("numpy", "mujoco", "matplotlib", "rich", "scipy", "trajgen.commands.arguments")
+
+
+@pytest.mark.parametrize("flag", ["--version", "--help", "-h"])
+def test_version_and_help_import_no_numpy_nor_any_verb(flag):
+    # the real entry (python -m trajgen) in a fresh process; -X importtime names every
+    # module the process imported, on stderr
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "trajgen", flag],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    imported = {line.rsplit("|", 1)[1].strip() for line in proc.stderr.splitlines()
+                if line.startswith("import time:") and "|" in line}
+    assert "trajgen.cli" in imported, sorted(imported)
+    loaded = sorted(m for m in imported
+                    if m in HEAVY or m.startswith("trajgen.commands."))
+    assert loaded == [], loaded
+    if flag == "--version":
+        assert proc.stdout == f"trajgen {_version()}\n"
+    else:                                # every verb listed, with its one line of help
+        from trajgen.cli import COMMANDS
+
+        for name, _, text in COMMANDS:
+            assert name in proc.stdout and text.split()[0] in proc.stdout, name
+
+
+def _version() -> str:
+    text = (ROOT / "trajgen" / "__init__.py").read_text()
+    return text.split('__version__ = "', 1)[1].split('"', 1)[0]
+
+
+def test_a_command_line_imports_only_the_verb_it_names():
+    code = ("import sys\nfrom trajgen.cli import main\n"
+            "code = main(['bus-budget', '--servos', '6', '--baud', '1000000', '--json'])\n"
+            "verbs = sorted(m for m in sys.modules if m.startswith('trajgen.commands.'))\n"
+            "print(code, ' '.join(verbs), file=sys.stderr)")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    code, *verbs = proc.stderr.split()
+    assert code == "0" and '"max_rate_hz"' in proc.stdout, proc.stderr
+    assert verbs == ["trajgen.commands.bus_budget"], verbs
+
+
+def test_the_full_parser_still_has_every_verb_and_its_options():
+    # build_parser() without a verb (the docs' CLI reference, the fuzzers) adds them all
+    import argparse
+
+    from trajgen.cli import COMMANDS, build_parser
+
+    sub = next(a for a in build_parser()._actions
+               if isinstance(a, argparse._SubParsersAction))
+    assert list(sub.choices) == [name for name, _, _ in COMMANDS]
+    for name, parser in sub.choices.items():
+        assert any(a.option_strings != ["-h", "--help"] for a in parser._actions), name
+        assert parser.get_default("handler") is not None, name

@@ -82,32 +82,60 @@ class TickLog:
         header += [f"cmd_{n}" for n in self.joint_names] + [f"meas_{n}" for n in self.joint_names]
         return ",".join(header)
 
-    def write_csv_rows(self, f, start: int, stop: int) -> None:
-        """Append rows ``start:stop`` to the open text file ``f`` as CSV lines."""
+    def write_csv_rows(self, f, start: int, stop: int, every: int = 1) -> None:
+        """Append rows ``start:stop`` (every ``every``-th of them) to the open text file
+        ``f`` as CSV lines."""
         if stop <= start:
             return
-        r = slice(start, stop)
+        r = slice(start, stop, every)
         table = np.column_stack([self.tick[r], self.phase[r], self.status[r],
                                  self.scheduled[r], self.actual[r], self.commanded[r],
                                  self.measured[r]])
         fmt = ["%d", "%d", "%d", "%.6f", "%.6f"] + ["%.6f"] * (2 * len(self.joint_names))
         np.savetxt(f, table, fmt=fmt, delimiter=",")
 
-    def save(self, path: str | Path, events=None) -> Path:
+    #: rows written per step of a CSV (a progress report between steps)
+    CSV_CHUNK = 50_000
+
+    def save(self, path: str | Path, events=None, every: int = 1, progress=None) -> Path:
         """Write the valid rows as ``.npz`` (arrays) or ``.csv`` (one line per tick);
         ``events`` (tick, kind, accepted, note) tuples go into the ``.npz`` (a CSV's
-        events are its side file, see :class:`LogWriter`)."""
+        events are its side file, see :class:`LogWriter`).  ``every`` > 1 keeps the
+        first row and every ``every``-th after it (ticks keep their numbers);
+        ``progress(rows written, rows)`` is called as the file is written."""
         path = Path(path)
         rows = self.rows()
+        total = len(range(0, self.n, every))
+        if progress is not None:
+            progress(0, total)
         if path.suffix.lower() == ".npz":
             extra = {} if events is None else _event_arrays(events)
             np.savez(path, joint_names=np.array(self.joint_names), rate_hz=self.rate_hz,
-                     **rows, **extra)
-            return path
-        with open(path, "w") as f:
-            f.write(self.csv_header() + "\n")
-            self.write_csv_rows(f, 0, self.n)
+                     **{k: v[::every] for k, v in rows.items()}, **extra)
+        else:
+            step = self.CSV_CHUNK * every
+            with open(path, "w") as f:
+                f.write(self.csv_header() + "\n")
+                for start in range(0, self.n, step):
+                    self.write_csv_rows(f, start, min(start + step, self.n), every)
+                    if progress is not None:
+                        progress(len(range(0, min(start + step, self.n), every)), total)
+        if progress is not None:
+            progress(total, total)
         return path
+
+    @staticmethod
+    def estimated_bytes(n_rows: int, n_joints: int, rate_hz: float, path: str | Path,
+                        every: int = 1) -> int:
+        """About how many bytes :meth:`save` writes for ``n_rows`` ticks of ``n_joints``
+        at ``rate_hz`` to ``path``, keeping every ``every``-th (.npz: the arrays' bytes;
+        .csv: the characters of typical rows)."""
+        rows = len(range(0, n_rows, every))
+        if Path(path).suffix.lower() == ".npz":
+            return rows * (8 + 1 + 1 + 8 + 8 + 16 * n_joints)
+        # tick, phase, status and 6 commas; two times to 6 decimals; 2J angles like -0.123456
+        time_digits = len(f"{n_rows / rate_hz:.6f}")
+        return rows * (len(str(max(n_rows, 1))) + 4 + 2 * time_digits + 2 + 2 * n_joints * 10)
 
     @staticmethod
     def load(path: str | Path) -> dict[str, Any]:

@@ -333,6 +333,9 @@ class Streamer:
     progress         called as ``progress(k, n_ticks, error_max, lateness)`` every
                      ``progress_every`` ticks (error_max: max |measured - commanded| at that
                      tick, rad; lateness: s after the deadline, 0 in lockstep)
+    log_every        the log file keeps the first tick and every ``log_every``-th after it
+                     (the run's figures come from every tick)
+    log_progress     called as ``log_progress(rows written, rows)`` while the log is written
     """
 
     def __init__(self, backend: Backend, robot: Robot, *, step_margin: float = 0.05,
@@ -342,8 +345,13 @@ class Streamer:
                  announce: Callable[[str], None] | None = None,
                  progress: Callable[[int, int, float, float], None] | None = None,
                  progress_every: int | None = None, path_tolerance=None,
-                 goal_tolerance=None, goal_time: float | None = None):
+                 goal_tolerance=None, goal_time: float | None = None, log_every: int = 1,
+                 log_progress: Callable[[int, int], None] | None = None):
         self.backend = backend
+        if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
+            raise InputError("log_every must be a whole number of ticks >= 1",
+                             key="log_every", value=log_every)
+        self.log_every, self.log_progress = log_every, log_progress
         self.joint_names = list(robot.joint_names)
         self.lower, self.upper = robot.lower, robot.upper
         self.max_velocity, self.max_acceleration = robot.max_velocity, robot.max_acceleration
@@ -901,7 +909,8 @@ class Streamer:
         finally:
             if log_path is not None:
                 try:
-                    result.log_path = result.log.save(log_path)
+                    result.log_path = result.log.save(log_path, every=self.log_every,
+                                                      progress=self.log_progress)
                 except OSError as exc:
                     result.add_fault(f"writing the log {log_path} failed: "
                                      f"{exc.strerror or exc}")

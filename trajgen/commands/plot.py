@@ -7,12 +7,14 @@ as asked, with its exact report: violations are marked, nothing is refused.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from trajgen.commands.arguments import (add_motion_arguments, add_policy_arguments,
                                         motion_from_args, policy_from_args)
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
+from trajgen.commands.work import Work
 from trajgen.errors import InputError
 from trajgen.gate import Gated, pass_gate
 
@@ -40,17 +42,19 @@ def run(args: argparse.Namespace) -> int:
     changed = [w for w, on in (("retimed", gated.retiming is not None),
                                ("repaired", bool(gated.changes))) if on]
     try:
-        out = plot_trajectory(gated.trajectory, args.output, report=gated.report,
-                              lower=robot.lower, upper=robot.upper,
-                              max_velocity=robot.max_velocity,
-                              max_acceleration=robot.max_acceleration,
-                              max_jerk=robot.max_jerk,
-                              timing_speed=motion.speed,
-                              keyframes=_keyframes(gated),
-                              title=motion.describe() + (f" ({', '.join(changed)})"
-                                                         if changed else ""))
-        if motion.tool is not None:        # the tool path in 3D; the joints beside it
-            out = _tool_plot(gated, args.output, out)
+        with Work(f"writing the plot {args.output}", sys.stderr.isatty()) as work:
+            work.start()
+            out = plot_trajectory(gated.trajectory, args.output, report=gated.report,
+                                  lower=robot.lower, upper=robot.upper,
+                                  max_velocity=robot.max_velocity,
+                                  max_acceleration=robot.max_acceleration,
+                                  max_jerk=robot.max_jerk,
+                                  timing_speed=motion.speed,
+                                  keyframes=_keyframes(gated),
+                                  title=motion.describe() + (f" ({', '.join(changed)})"
+                                                             if changed else ""))
+            if motion.tool is not None:        # the tool path in 3D; the joints beside it
+                out = _tool_plot(gated, args.output, out)
     except OSError as exc:
         raise InputError(f"cannot write the plot ({exc.strerror or exc})",
                          file=args.output, key="--output",

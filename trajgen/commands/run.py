@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from trajgen.backends import Backend, get_backend
+from trajgen.bounds import tick_count
 from trajgen.bridges.rerun import check_rerun_output
 from trajgen.bridges.ros2 import bag_files, bag_inside, check_bag_folder
 from trajgen.commands.arguments import (add_backend_arguments, add_motion_arguments,
@@ -35,6 +36,7 @@ from trajgen.commands.arguments import (add_backend_arguments, add_motion_argume
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
 from trajgen.commands.run_display import Progress, print_summary
+from trajgen.commands.work import LARGE_LOG_BYTES, Work, announce, size_text
 from trajgen.errors import BackendError, InputError, TrajgenError
 from trajgen.gate import Gated, check_bounds, pass_gate
 from trajgen.log import TickLog
@@ -50,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--log", type=Path, metavar="PATH",
                         help="tick log, .csv or .npz (default: out/<motion>-run.csv)")
+    parser.add_argument("--log-every", type=int, default=1, metavar="N",
+                        help="the log keeps the first tick and every N-th after it (default: "
+                             "1, every tick; the summary and the plot still use every tick)")
     parser.add_argument("--plot", type=Path, metavar="PATH",
                         help="plot of the run (default: out/<motion>-run.png)")
     parser.add_argument("--no-plot", action="store_true", help="do not write a plot")
@@ -115,6 +120,9 @@ def _validate_numbers(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.start_tolerance) and args.start_tolerance >= 0):
         raise InputError("the start tolerance must be a finite number of rad >= 0",
                          key="--start-tolerance", value=args.start_tolerance)
+    if args.log_every < 1:
+        raise InputError("out of range", key="--log-every", value=args.log_every,
+                         expected="a whole number of ticks >= 1")
 
 
 def _warn_above_bus_budget(backend: Backend, rate: float) -> float | None:
@@ -134,21 +142,33 @@ def _warn_above_bus_budget(backend: Backend, rate: float) -> float | None:
     return limit
 
 
-def _announce(message: str) -> None:
-    print(f"trajgen: {message}", file=sys.stderr)
+def _announce_large_log(gated: Gated, robot: Robot, rate: float, log: Path,
+                        every: int) -> None:
+    """Say, before anything moves, how big the log will be when that is more than
+    :data:`~trajgen.commands.work.LARGE_LOG_BYTES` (the motion's ticks and the goal's
+    settle; a move-to-start adds some), and how to keep it smaller."""
+    ticks = tick_count(float(gated.trajectory.duration), rate) + int(
+        math.ceil(robot.goal_time * rate))
+    size = TickLog.estimated_bytes(ticks, len(robot.joint_names), rate, log, every)
+    if size > LARGE_LOG_BYTES:
+        whole = TickLog.estimated_bytes(ticks, len(robot.joint_names), rate, log)
+        kept = f", 1 in {every} kept" if every > 1 else ""
+        announce(f"the log {log} will be about {size_text(size)} ({ticks:,} ticks{kept}); "
+                 f"--log-every {math.ceil(whole / LARGE_LOG_BYTES)} keeps it under "
+                 f"{size_text(LARGE_LOG_BYTES)}")
 
 
 def _report_changes(gated: Gated) -> None:
     if gated.retiming is not None and gated.retiming.stretch.max() > 1.0:
         r = gated.retiming
-        _announce(f"retimed {int((r.stretch > 1.0).sum())} of {r.stretch.size} segment(s): "
-                  f"{r.old_times[-1] - r.old_times[0]:.3f} s -> "
-                  f"{r.new_times[-1] - r.new_times[0]:.3f} s (trajgen check --retime shows "
-                  "them)")
+        announce(f"retimed {int((r.stretch > 1.0).sum())} of {r.stretch.size} segment(s): "
+                 f"{r.old_times[-1] - r.old_times[0]:.3f} s -> "
+                 f"{r.new_times[-1] - r.new_times[0]:.3f} s (trajgen check --retime shows "
+                 "them)")
     if gated.changes:
         joints = sorted({c.joint_name or str(c.joint) for c in gated.changes})
-        _announce(f"repaired {len(gated.changes)} keyframe tangent(s) of {', '.join(joints)} "
-                  "(trajgen check --repair shows them)")
+        announce(f"repaired {len(gated.changes)} keyframe tangent(s) of {', '.join(joints)} "
+                 "(trajgen check --repair shows them)")
     if gated.overshoot and gated.refusal is None:
         print(f"trajgen: warning: running with {gated.overshoot} keyframe-bracket "
               "overshoot(s) (--allow-overshoot)", file=sys.stderr)
@@ -334,6 +354,12 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
         return 1
     _report_changes(gated)
     interactive = not args.quiet and sys.stderr.isatty()
+    _announce_large_log(gated, robot, rate, outputs["log"], args.log_every)
+    log_work = Work(f"writing the log {outputs['log']}", interactive, unit="rows")
+    video_work = Work(f"rendering the video {outputs.get('video')}", interactive,
+                      unit="frames")
+    if "video" in outputs:
+        backend.video_progress = video_work
     video_before = modification_time(outputs.get("video"))
     start_ns = time.time_ns()            # the run's clock, for the bag's stamps
 
@@ -341,16 +367,21 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     closing = None
     paths = None
     try:
-        with backend, Progress(rate, interactive) as progress:
+        with video_work, log_work, backend, Progress(rate, interactive) as progress:
+            def log_progress(done: int, total: int) -> None:
+                progress.close()         # the streaming bar ends where the log begins
+                log_work(done, total)
+
             if backend.bus_limit_hz != budget:
                 # open() settled the read (Fast Sync Read needs every servo's firmware)
                 _warn_above_bus_budget(backend, rate)
             streamer = Streamer(backend, robot, move_to_start=not args.no_move_to_start,
                                 start_tolerance=args.start_tolerance,
-                                max_gap_s=args.max_gap, announce=_announce,
+                                max_gap_s=args.max_gap, announce=announce,
                                 path_tolerance=args.path_tolerance,
                                 goal_tolerance=args.goal_tolerance, goal_time=args.goal_time,
-                                progress=progress if interactive else None)
+                                progress=progress if interactive else None,
+                                log_every=args.log_every, log_progress=log_progress)
             result = streamer.run(gated.trajectory, gated.report, log_path=outputs["log"])
             signals.abort = False        # from here a signal is noted, the stop not cut
             progress.finish(result.log.n)
@@ -358,7 +389,7 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                 try:
                     paths = _tool_paths(backend, robot, result)
                 except BackendError as exc:
-                    _announce(f"no tool-tip path in the plot: {exc}")
+                    announce(f"no tool-tip path in the plot: {exc}")
                     paths = exc.problem          # the plot's tool panel says why
     except (BackendError, OSError) as exc:
         if result is None:               # the backend could not open: nothing moved
@@ -376,25 +407,36 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                  f"{result.stopped}")
         mts = result.move_to_start
         try:
-            files["plot"] = str(plot_run(result.log, outputs["plot"], tool_paths=paths,
-                                         move_to_start_s=None if mts is None
-                                         else mts.duration + mts.settle_ticks / rate,
-                                         title=title))
+            with Work(f"writing the plot {outputs['plot']}", interactive) as work:
+                work.start()
+                files["plot"] = str(plot_run(result.log, outputs["plot"], tool_paths=paths,
+                                             move_to_start_s=None if mts is None
+                                             else mts.duration + mts.settle_ticks / rate,
+                                             title=title))
             if motion.tool is not None:
-                files["tool_plot"] = str(_tool_plot(gated, result, outputs["plot"], title))
+                with Work(f"writing the tool figure {tool_plot_path(outputs['plot'])}",
+                          interactive) as work:
+                    work.start()
+                    files["tool_plot"] = str(_tool_plot(gated, result, outputs["plot"],
+                                                        title))
         except OSError as exc:
             result.add_fault(f"writing the plot {outputs['plot']} failed: "
                              f"{exc.strerror or exc}")
     if "bag" in outputs:
         try:
-            files["bag"] = str(write_run_bag(outputs["bag"], result, gated.trajectory,
-                                             start_ns))
+            with Work(f"writing the bag {outputs['bag']}", interactive) as work:
+                work.start()
+                files["bag"] = str(write_run_bag(outputs["bag"], result, gated.trajectory,
+                                                 start_ns))
         except (OSError, TrajgenError) as exc:
             result.add_fault(f"writing the bag {outputs['bag']} failed: {exc}")
     if "rerun" in outputs:
         try:
-            written = write_rerun(outputs["rerun"], result, gated, backend, robot, paths,
-                                  mjcf)
+            with Work("writing the Rerun recording" + (f" {outputs['rerun']}" if outputs[
+                    "rerun"] is not None else " to the viewer"), interactive) as work:
+                work.start()
+                written = write_rerun(outputs["rerun"], result, gated, backend, robot,
+                                      paths, mjcf)
             files["rerun"] = str(written) if written is not None else "viewer"
         except (OSError, TrajgenError, RuntimeError) as exc:
             result.add_fault(f"writing the Rerun recording failed: {exc}")

@@ -32,8 +32,13 @@ class Progress:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the display (once; the bar stays on the terminal as it was)."""
         if self.progress is not None:
             self.progress.stop()
+            self.progress = None
 
     def __call__(self, k: int, n: int, error: float, lateness: float) -> None:
         if self.progress is None:

@@ -163,6 +163,9 @@ class MujocoBackend(Backend):
         self.data = None
         #: the video being recorded (after open), or None
         self.recorder: VideoRecorder | None = None
+        #: called as ``video_progress(frames rendered, frames)`` while close() renders the
+        #: video (set by a command that shows it)
+        self.video_progress = None
         self._viewer = None
 
     def _scale_p_gain(self, position_p_gain) -> None:
@@ -233,7 +236,7 @@ class MujocoBackend(Backend):
             self._viewer.close()
             self._viewer = None
         if self.recorder is not None:
-            self.recorder.save()            # once: it lets go of its renderer
+            self.recorder.save(self.video_progress)   # once: it lets go of its renderer
         self.is_open = False
 
     # -- hot path --------------------------------------------------------------------

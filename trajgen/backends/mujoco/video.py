@@ -228,18 +228,19 @@ class VideoRecorder:
             self.frames.append((float(data.time), data.qpos.copy()))
         self._ticks += 1
 
-    def save(self) -> None:
-        """Render the kept poses and write the file; nothing when none was kept."""
+    def save(self, progress=None) -> None:
+        """Render the kept poses and write the file; nothing when none was kept.
+        ``progress(frames rendered, frames)`` is called as it goes."""
         if self._renderer is None:
             return
         try:
             if self.frames:
-                self._write(self._render())
+                self._write(self._render(progress))
         finally:
             self._renderer.close()
             self._renderer = None
 
-    def _render(self) -> list:
+    def _render(self, progress=None) -> list:
         from PIL import Image
 
         mujoco = import_mujoco()
@@ -248,12 +249,16 @@ class VideoRecorder:
         camera = framing_camera(self.model, [q for _, q in self.frames], width=width,
                                 height=height)
         images = []
-        for t, qpos in self.frames:
+        for i, (t, qpos) in enumerate(self.frames):
+            if progress is not None:
+                progress(i, len(self.frames))
             scratch.qpos[:] = qpos
             mujoco.mj_forward(self.model, scratch)
             self._renderer.update_scene(scratch, camera=camera)
             image = Image.fromarray(self._renderer.render().copy())
             images.append(burn_overlay(image, self.title or "", f"t = {t:.2f} s"))
+        if progress is not None:
+            progress(len(self.frames), len(self.frames))
         return images
 
     def _write(self, images: list) -> None:

@@ -3,12 +3,57 @@
 Hypothesis runs without per-example deadlines (the CI machine is shared: a stall of tens
 of milliseconds is not a failure of ours) and derandomised under CI=true, so a CI run
 explores the same examples every time; locally it keeps searching new ones.
+
+The adversarial corpus's fork server is one per test process (``sandbox``).
 """
 
 import os
 
+import pytest
 from hypothesis import settings
 
 settings.register_profile("ci", deadline=None, derandomize=True, print_blob=True)
 settings.register_profile("dev", deadline=None, print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
+
+
+@pytest.fixture(scope="session")
+def sandbox():
+    """The adversarial corpus's fork server (tests/adversarial/sandbox.py), one per test
+    process (per xdist worker): started once, it has imported trajgen, MuJoCo and
+    matplotlib, and each case runs in a fresh fork of it, so sharing it shares nothing
+    between cases."""
+    from adversarial.sandbox import Sandbox
+
+    box = Sandbox()
+    yield box
+    box.close()
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers", "realtime: streams on the wall clock (or times itself); under xdist it "
+                   "runs alone, with the other workers waiting (see exclusive_realtime)")
+
+
+@pytest.fixture(autouse=True)
+def exclusive_realtime(request, tmp_path_factory):
+    """Under pytest-xdist, a test marked ``realtime`` holds an exclusive lock and every
+    other test a shared one, on one file all workers see: a wall-clock test never shares
+    the 2 CPUs with another worker's test (its ticks would come late for no fault of
+    ours); tests that keep no time run side by side.  Without xdist: nothing."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    if worker is None:
+        yield
+        return
+    import fcntl
+
+    # every worker's basetemp is a folder of the same run's root
+    lock = tmp_path_factory.getbasetemp().parent / "realtime.lock"
+    exclusive = request.node.get_closest_marker("realtime") is not None
+    with open(lock, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)

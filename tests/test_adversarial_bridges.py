@@ -17,20 +17,12 @@ pytest.importorskip("rosbags")
 pytest.importorskip("pyarrow")
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import ROOT, assert_bad_input, assert_clean  # noqa: E402
-from sandbox import Sandbox  # noqa: E402
 
 from lerobot_fixture import koch_episode, write_calibration, write_dataset  # noqa: E402
 
 ROBOT = ROOT / "configs" / "robots" / "wx250s.toml"
 KOCH = ROOT / "configs" / "robots" / "koch_v1_1.toml"
 WAVE = ROOT / "configs" / "motions" / "wave_hello.toml"
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import (ROOT, assert_bad_input, assert_clean, describe, finish,  # noqa: E402
                     motion_doc, mutate, robot_doc, to_toml)
-from sandbox import Sandbox  # noqa: E402
 
 from sim.dynamixel.faults import OVERLOAD, Faults  # noqa: E402
 from trajgen.commands.emulate import chain_for_robot  # noqa: E402
@@ -40,13 +39,6 @@ IDS = (1, 2, 4, 6, 7, 8)
 SLOW_WATCHDOG = ["--option", "watchdog_ms=1000"]
 #: "the cause named": words a fault about lost or bad statuses uses
 NO_REPLY = re.compile(r"no (status|reply)|not answer|timed? ?out|lost|drop|attempts", re.I)
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 @pytest.fixture

@@ -22,17 +22,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import (DROP, MJCF_FILE, ROOT, assert_bad_input, assert_clean,  # noqa: E402
                     motion_doc, mutate, robot_doc, to_toml, untimed_doc)
-from sandbox import Sandbox  # noqa: E402
 
 BAD, ANY = "bad", "any"
 LONG = "n" * 300                      # a file name longer than NAME_MAX (255)
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 # ---------------------------------------------------------------------------- motion files

@@ -23,20 +23,12 @@ from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import DROP, motion_doc, mutate, robot_doc, to_toml, untimed_doc  # noqa: E402
-from sandbox import Sandbox  # noqa: E402
 
 #: a loader answers within this (the slowest valid load here takes milliseconds)
 FAST_S = 3.0
 FUZZ = settings(max_examples=150, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.function_scoped_fixture])
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import (DROP, assert_bad_input, assert_clean, describe, mutate,  # noqa: E402
                     robot_doc, to_toml)
-from sandbox import Sandbox  # noqa: E402
 
 BAD, ANY, FAR = "bad", "any", "far"
 NAN, INF = float("nan"), float("inf")
@@ -100,13 +99,6 @@ BEZIER_ROWS = [
 
 #: a refusal at the door takes milliseconds; IK of a 2 s path on a loaded machine ~1 s
 BAD_TIMEOUT, ANY_TIMEOUT = 5.0, 30.0
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 def _case(tmp_path: Path, doc: dict) -> tuple[Path, Path]:

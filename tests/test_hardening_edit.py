@@ -19,7 +19,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import assert_bad_input  # noqa: E402
 from editor import EditorProcess  # noqa: E402
-from sandbox import Sandbox  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = ROOT / "configs" / "robots" / "wx250s.toml"
@@ -251,13 +250,6 @@ def test_the_simulated_arm_runs_what_the_page_shows(editor):
 
 
 # ------------------------------------------------------------------ command lines
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
-
-
 def _bad_cases(folder: Path) -> list[tuple[list, tuple, list]]:
     good = motion_copy(folder)
     bad = folder / "bad.toml"

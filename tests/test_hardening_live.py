@@ -29,7 +29,6 @@ import pytest
 
 from adversarial.corpus import (ROBOT_FILE, assert_bad_input, children, process_gone,
                                wait_gone)
-from adversarial.sandbox import Sandbox
 from trajgen.log import REST, TickLog, load_events
 from trajgen.robot import load_robot
 
@@ -43,13 +42,6 @@ ENDS_WITHIN_S = 30
 
 
 # ---------------------------------------------------------------------------- flags
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
-
-
 @pytest.fixture
 def served(tmp_path):
     """A Unix socket someone answers on (as another live session would)."""

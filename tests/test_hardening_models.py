@@ -19,7 +19,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import (DROP, ROOT, assert_bad_input, motion_doc, mutate,  # noqa: E402
                     robot_doc, to_toml)
-from sandbox import Sandbox  # noqa: E402
 
 THIRD = ROOT / "tests" / "third_party"
 ALOHA_MOCAP_XML = THIRD / "gym_aloha" / "bimanual_viperx_end_effector_transfer_cube.xml"
@@ -113,13 +112,6 @@ def _verbs(tmp_path: Path) -> dict[str, list]:
                   "realtime"],
         "emulate": ["emulate", "--robot", "robot.toml"],
     }
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 @pytest.mark.parametrize("case, make, key, words", CASES, ids=[c[0] for c in CASES])

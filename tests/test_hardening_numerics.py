@@ -21,17 +21,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import (assert_bad_input, assert_clean, describe, motion_doc,  # noqa: E402
                     robot_doc, to_toml, untimed_doc)
-from sandbox import Sandbox  # noqa: E402
 
 #: seconds a case may take (a refusal takes milliseconds; a run plays a few seconds)
 TIMEOUT = 30.0
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 def _keyframes(times, first_joint, units_rest=0.0):

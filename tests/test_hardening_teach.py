@@ -38,7 +38,6 @@ from trajgen.robot import load_robot
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import assert_bad_input  # noqa: E402
-from sandbox import Sandbox  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 OMX = ROOT / "configs" / "robots" / "open_manipulator_x.toml"
@@ -53,13 +52,6 @@ LONG_KEYS = "0.2\n0.3\n1.5\n30 q\n"
 SHORT_KEYS = "0.2\n0.3\n1.5\n1.6 q\n"
 #: the goal write (the tick) at which a fault or signal comes while recording
 RECORD_TICK = 340
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 def _is_goal_sync_write(item) -> bool:

@@ -1,0 +1,60 @@
+"""The suite's own machinery (tests/conftest.py) under pytest-xdist: a test marked
+``realtime`` runs while no other test does, on any worker; other tests run side by side.
+Checked on a small suite of its own, run by pytest -n 2 in a subprocess with this
+conftest."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SUITE = '''
+import os, time
+import pytest
+
+def _stay(tmp_path_factory, name, seconds):
+    start = time.monotonic()
+    time.sleep(seconds)
+    end = time.monotonic()
+    out = tmp_path_factory.getbasetemp().parent.parent / "intervals"
+    with open(out, "a") as f:
+        f.write(f"{name} {os.environ['PYTEST_XDIST_WORKER']} {start} {end}\\n")
+
+@pytest.mark.parametrize("i", range(6))
+def test_plain(tmp_path_factory, i):
+    _stay(tmp_path_factory, f"plain{i}", 0.3)
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("i", range(3))
+def test_realtime(tmp_path_factory, i):
+    _stay(tmp_path_factory, f"realtime{i}", 0.3)
+'''
+
+
+def test_realtime_tests_run_alone_and_the_others_in_parallel(tmp_path):
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    shutil.copy(ROOT / "tests" / "conftest.py", suite / "conftest.py")
+    (suite / "test_timing.py").write_text(SUITE)
+    (tmp_path / "base").mkdir()
+    base = tmp_path / "base" / "temp"
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           "-n", "2", "--basetemp", str(base), str(suite)], cwd=suite,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = [line.split() for line in (tmp_path / "base" / "intervals").read_text().splitlines()]
+    spans = [(name, worker, float(a), float(b)) for name, worker, a, b in rows]
+    assert len(spans) == 9 and {w for _, w, _, _ in spans} == {"gw0", "gw1"}, spans
+
+    def overlap(x, y):
+        return x[2] < y[3] and y[2] < x[3]
+
+    for rt in (s for s in spans if s[0].startswith("realtime")):
+        assert not [s for s in spans if s is not rt and overlap(rt, s)], (rt, spans)
+    # and the plain ones did share the time: some pair of them overlapped
+    plain = [s for s in spans if s[0].startswith("plain")]
+    assert any(overlap(a, b) for i, a in enumerate(plain) for b in plain[i + 1:]), spans

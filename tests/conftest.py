@@ -8,6 +8,7 @@ The adversarial corpus's fork server is one per test process (``sandbox``).
 """
 
 import os
+import signal
 
 import pytest
 from hypothesis import settings
@@ -31,6 +32,13 @@ def sandbox():
 
 
 def pytest_configure(config):
+    # An xdist worker starts with SIGINT ignored, and every process a test starts would
+    # inherit that (a `trajgen` process signalled before it installs its handlers would
+    # then carry on, and the streamer's "previous handler" would be SIG_IGN): the worker
+    # takes Python's own handler, as a test process run without xdist has.
+    if (os.environ.get("PYTEST_XDIST_WORKER") is not None
+            and signal.getsignal(signal.SIGINT) is signal.SIG_IGN):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     config.addinivalue_line(
         "markers", "realtime: streams on the wall clock (or times itself); under xdist it "
                    "runs alone, with the other workers waiting (see exclusive_realtime)")

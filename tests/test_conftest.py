@@ -1,5 +1,6 @@
 """The suite's own machinery (tests/conftest.py) under pytest-xdist: a test marked
-``realtime`` runs while no other test does, on any worker; other tests run side by side.
+``realtime`` runs while no other test does, on any worker; other tests run side by side;
+a process a test starts gets SIGINT as Python gives it (xdist's workers ignore it).
 Checked on a small suite of its own, run by pytest -n 2 in a subprocess with this
 conftest."""
 
@@ -32,6 +33,12 @@ def test_plain(tmp_path_factory, i):
 @pytest.mark.parametrize("i", range(3))
 def test_realtime(tmp_path_factory, i):
     _stay(tmp_path_factory, f"realtime{i}", 0.3)
+
+def test_a_process_a_test_starts_takes_sigint_as_python_does():
+    import subprocess, sys
+    code = "import signal; print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout
+    assert out.strip() == "True", out
 '''
 
 
@@ -46,6 +53,7 @@ def test_realtime_tests_run_alone_and_the_others_in_parallel(tmp_path):
                            "-n", "2", "--basetemp", str(base), str(suite)], cwd=suite,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "10 passed" in proc.stdout, proc.stdout
     rows = [line.split() for line in (tmp_path / "base" / "intervals").read_text().splitlines()]
     spans = [(name, worker, float(a), float(b)) for name, worker, a, b in rows]
     assert len(spans) == 9 and {w for _, w, _, _ in spans} == {"gw0", "gw1"}, spans

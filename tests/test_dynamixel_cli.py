@@ -91,6 +91,7 @@ def test_emulate_then_run_on_its_port_like_a_usb_adapter(emulator, tmp_path):
     assert proc.wait(timeout=5) == 143
 
 
+@pytest.mark.realtime
 def test_busy_polling_emulator_and_backend_with_wire_timing(tmp_path):
     # --poll spin on both sides (what benchmarks/bench_bus_loop.py measures): the emulator
     # answers as the wire allows and the backend's SDK busy-poll reads it, for a whole run

@@ -21,6 +21,10 @@ from trajgen.robot import load_robot
 from trajgen.log import FAULT, LATE, TickLog
 from trajgen.stream import Streamer
 
+# faults injected into the emulated bus and timed by the SDK's wall-clock timeouts: no
+# other test shares the CPUs with them under xdist (tests/conftest.py)
+pytestmark = pytest.mark.realtime
+
 ROBOT = "configs/robots/wx250s.toml"
 RATE = 200.0
 #: The emulator checks a servo's Bus Watchdog when its thread runs, before it reads the

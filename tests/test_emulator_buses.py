@@ -331,6 +331,7 @@ def test_lockstep_world_steps_once_both_buses_wrote_the_tick():
     assert done.wait(1.0) and shared.steps == 1 and shared.time == pytest.approx(0.005)
 
 
+@pytest.mark.realtime
 def test_realtime_world_follows_the_latest_chain():
     shared = SharedShafts(ProfileShafts(), clock="realtime")
     a, b = shared.view(), shared.view()

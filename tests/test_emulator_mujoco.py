@@ -94,6 +94,7 @@ def test_torque_off_lets_gravity_win(arm):
     assert fallen > held + 0.2               # limp: only damping and friction left
 
 
+@pytest.mark.realtime
 def test_realtime_clock_follows_the_wall_clock():
     with chain_for_robot(ROBOT, physics="mujoco", return_delay=0) as chain:
         port = open_port(chain.port_path, 1_000_000)

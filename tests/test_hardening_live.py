@@ -100,6 +100,7 @@ def test_every_flag_and_file_is_checked_before_any_port_opens(sandbox, tmp_path,
     assert not (tmp_path / "out").exists()                  # no default log either
 
 
+@pytest.mark.realtime
 def test_the_spy_sees_a_realtime_session_start_its_planning_process(sandbox, tmp_path):
     # what makes "nothing opened" above mean no planning process either
     answer = sandbox.cli(["live", ROBOT_FILE, "--clock", "realtime", "--log",

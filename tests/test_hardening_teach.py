@@ -196,6 +196,7 @@ def _assert_clean_exit(proc, code):
     ("record", "realtime", signal.SIGTERM, True),
     ("hold", "lockstep", signal.SIGTERM, False), ("hold", "realtime", signal.SIGINT, False),
 ])
+@pytest.mark.realtime
 def test_a_signal_at_any_phase_holds_every_servo_and_exits_128_plus_it(
         sandbox, tmp_path, phase, clock, signum, process):
     keys = SHORT_KEYS if phase == "hold" else LONG_KEYS
@@ -260,6 +261,7 @@ def test_a_servo_that_stops_answering_is_named_and_the_others_hold(sandbox, tmp_
     assert "before it was stopped by a fault" in proc.stdout_text
 
 
+@pytest.mark.realtime
 def test_a_servo_in_hardware_error_is_named_and_the_others_hold(sandbox, tmp_path):
     # overload at joint2 (id 12): its Shutdown takes the torque and a Torque Enable 1 is
     # accepted without effect; the hold reads it back, names it, holds the others
@@ -492,6 +494,7 @@ def _koch(tmp_path):
     return load_robot(path)
 
 
+@pytest.mark.realtime
 def test_the_hold_writes_no_goal_to_a_servo_it_cannot_read(tmp_path):
     # a servo that hears and executes but never answers: its present position is unknown,
     # so it gets no goal (one would be a jump) and no torque; it is named, the others hold
@@ -559,6 +562,7 @@ def test_the_hold_clears_a_fired_bus_watchdog_first(tmp_path):
     assert watchdog == backend.watchdog                            # armed again
 
 
+@pytest.mark.realtime
 def test_on_two_buses_a_lost_servo_on_one_leaves_both_buses_held_but_it(tmp_path):
     # the bimanual ALOHA arm, one bus per arm: the left elbow (id 4) stops answering while
     # every joint is taught; the hold names it (by bus) and holds every other servo of

@@ -216,6 +216,7 @@ def test_tcp_on_localhost(session, tmp_path):
     assert s.proc.wait(timeout=60) == 0
 
 
+@pytest.mark.realtime
 def test_the_emulated_dynamixel_chain_in_realtime(session, tmp_path):
     with emulate() as (emu, port):
         # a shared machine stalls for tens of ms: a generous gap, as the run tests allow

@@ -179,6 +179,7 @@ def test_lockstep_advances_exactly_one_period_per_write(robot):
             assert arm.read().time == pytest.approx(37 / rate, abs=1e-9)
 
 
+@pytest.mark.realtime
 def test_realtime_follows_the_wall_clock(robot):
     arm = MujocoBackend(robot, rate_hz=200, clock="realtime")
     with arm:

@@ -294,6 +294,7 @@ def _follow_for(arm, n, robot):
         time.sleep(1 / 30)
 
 
+@pytest.mark.realtime
 def test_a_realtime_session_plans_in_its_planning_process():
     robot = robot3()
     with live(Servo(robot, clock="realtime"), robot) as arm:

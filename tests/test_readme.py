@@ -68,6 +68,7 @@ def _expected_exit(line: str) -> int:
     return int(found.group(1)) if found else 0
 
 
+@pytest.mark.realtime
 def test_the_tour_runs_in_a_fresh_shell_with_the_venv_activated():
     lines = _block_after("<!-- tour -->").splitlines()
     assert lines[0] == ". .venv/bin/activate"
@@ -87,6 +88,7 @@ def test_the_tour_runs_in_a_fresh_shell_with_the_venv_activated():
             assert re.fullmatch(r"trajgen \d+\.\d+\.\d+\n", proc.stdout)
 
 
+@pytest.mark.realtime
 def test_the_emulator_example_runs_with_the_path_it_prints():
     serve, run = _block_after("<!-- emulator -->").splitlines()
     assert serve.partition("#")[0].rstrip().endswith("&") and "/dev/pts/N" in run
@@ -111,4 +113,5 @@ def test_the_two_commands_are_there_and_ci_runs_the_test_one():
     tests = _block_after("<!-- test-command -->")
     assert "trajgen run" in main and "pip install" in main
     assert "pytest" in tests and "pip install" in tests
+    assert re.search(r"pytest -n (2|auto)\b", tests), tests     # pytest-xdist, two CPUs
     assert "test-command" in (ROOT / ".ci" / "run").read_text()

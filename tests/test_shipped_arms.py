@@ -207,6 +207,7 @@ def test_the_bimanual_pair_is_two_vx300s_on_two_buses():
                                               twin.path_tolerance, twin.goal_tolerance)
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("name", ["vx300s", "koch_v1_1", "open_manipulator_x"])
 def test_the_example_streams_to_the_emulated_chain_within_its_tolerances(name, capsys,
                                                                          tmp_path):
@@ -257,6 +258,7 @@ def _emulate_and_run(robot, motion, emulate_args, run_args, lines, tmp_path):
     return summary
 
 
+@pytest.mark.realtime
 def test_trajgen_emulate_serves_the_koch_and_run_streams_its_example(tmp_path):
     """The user's two commands, as the README gives them for the WidowX: ``trajgen emulate
     --robot CONFIG`` (first-order shafts, wall clock) prints its pty; ``trajgen run

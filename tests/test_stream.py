@@ -356,6 +356,7 @@ def test_move_to_start_lasts_the_rest_to_rest_time_in_whole_ticks():
         pytest.approx(np.sqrt(0.75))
 
 
+@pytest.mark.realtime
 def test_realtime_ticks_are_never_early_and_time_indexed():
     arm = Recorder(ROBOT, rate_hz=200, clock="realtime")
     traj = wave(duration=1.0, amplitude=0.05)
@@ -467,6 +468,7 @@ def test_the_fault_behind_a_stall_is_named_not_the_stall(fake_clock):
         result.fault, result.fault
 
 
+@pytest.mark.realtime
 def test_sigint_stops_within_two_ticks_with_the_stop_policy(tmp_path):
     sent_at = []
 

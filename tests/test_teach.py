@@ -134,6 +134,7 @@ def test_emulate_refuses_a_bad_hand_file_in_one_line(tmp_path):
 
 
 # ------------------------------------------------------------------ the hand moves the chain
+@pytest.mark.realtime
 @pytest.mark.parametrize("physics", ["first-order", "mujoco"])
 def test_the_hand_moves_servos_without_torque_and_not_those_with(tmp_path, physics):
     hand_path = _corner_hand(tmp_path)
@@ -222,6 +223,7 @@ def test_key_presses_capture_keyframes_at_the_hands_poses(tmp_path, capsys, phys
     assert 'positions = { "joint1" = ' in out.read_text()     # by name
 
 
+@pytest.mark.realtime
 def test_units_deg_write_degrees_and_joints_not_taught_hold(tmp_path):
     hand_path = _corner_hand(tmp_path)
     keys = _keys(tmp_path, "0.2\n1.0\n2.2\n2.3 q\n")
@@ -302,6 +304,7 @@ def test_fit_keyframes_meets_the_tolerance_for_every_kind_and_beats_every_kth():
 
 
 # ------------------------------------------------------------------ the written file runs
+@pytest.mark.realtime
 def test_the_taught_file_runs_on_mujoco_and_on_the_emulator(tmp_path):
     hand_path = _corner_hand(tmp_path)
     keys = _keys(tmp_path, "0.0\n0.6\n0.9\n1.5\n2.1\n2.2 q\n")
@@ -469,6 +472,7 @@ def test_the_readme_teach_example_runs_with_the_path_it_prints(tmp_path):
     assert "keyframe 4 at 4.500 s" in proc.stdout and "clean" in proc.stdout
 
 
+@pytest.mark.realtime
 def test_realtime_teaching_takes_key_presses_from_a_pipe(tmp_path):
     # the realtime clock and the keyboard's stand-in: lines on stdin (q finishes)
     import time

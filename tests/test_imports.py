@@ -222,7 +222,7 @@ def test_the_numeric_core_imports_only_numpy_and_trajgen_errors():
 
 def test_importing_trajgen_and_its_cli_loads_nothing_numeric():
     # the console entry installs its signal handlers before numpy loads (trajgen.signals):
-    # the package's names load on first use (PEP 562), the verbs in build_parser
+    # the package's names load on first use (PEP 562), a verb when a command line names it
     code = ("import sys, trajgen, trajgen.cli\n"
             "heavy = [m for m in ('numpy', 'mujoco', 'matplotlib', 'trajgen.check')"
             " if m in sys.modules]\n"

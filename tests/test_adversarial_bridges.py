@@ -155,6 +155,7 @@ def test_a_refused_ros_trajectory_touches_no_servo(sandbox, world, tmp_path):
     assert not (tmp_path / "b").exists()
 
 
+@pytest.mark.realtime
 def test_sigterm_during_a_run_with_a_bag_and_a_recording_leaves_both(sandbox, tmp_path):
     """A signal mid-stream: exit 143, the bag and the recording written up to there."""
     import signal

@@ -252,6 +252,7 @@ def test_run_warns_when_the_rate_is_above_the_bus_budget(chain, tmp_path, capsys
     assert "warning" not in capsys.readouterr().err
 
 
+@pytest.mark.realtime
 def test_the_bus_budget_warning_follows_the_read_open_settled(tmp_path, capsys):
     # 700 Hz fits the Fast Sync Read budget (833 Hz) that auto promises before the open,
     # not the plain Sync Read's (649 Hz) that the elbow's old firmware forces at the open

@@ -303,6 +303,7 @@ def _opens(pid: int, path: str) -> bool:
     return False
 
 
+@pytest.mark.realtime
 def test_a_bus_the_command_line_names_runs_only_once_confirmed_on_the_page(tmp_path):
     import subprocess
 

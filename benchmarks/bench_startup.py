@@ -9,6 +9,11 @@ verb's own ``--help`` (``trajgen run --help``, which imports the verb and with i
 and MuJoCo) for scale.
 
     .venv/bin/python benchmarks/bench_startup.py [--repeat 5]
+
+Measured 2026-12-25 09:20 UTC (load 3-5 on 2 shared CPUs): python -c pass 21 ms;
+trajgen --version 50 ms (2.4x), --help 42 ms (2.0x), python -m trajgen --version 40 ms,
+trajgen run --help 266 ms (12.9x).  main before this change, the same minute: --version
+586 ms, --help 455 ms (this branch: 51 ms, 63 ms).
 """
 
 from __future__ import annotations

@@ -3,9 +3,10 @@
 Each command module exposes ``add_arguments(parser)`` and ``run(args) -> int``; its
 name and one-line help are in :data:`COMMANDS`.  Errors derived from
 :class:`trajgen.errors.TrajgenError` become a single ``trajgen: error: ...`` line on
-stderr and the error's exit code (2 for bad input), never a traceback; with ``--json`` stdout also gets one object, ``{"ok": false, "error":
-..., "exit_code": ...}``, so a script reading it always gets one.  Command-line mistakes
-argparse catches are handled the same way (:class:`ArgumentParser`), exit 2.
+stderr and the error's exit code (2 for bad input), never a traceback; with ``--json``
+stdout also gets one object, ``{"ok": false, "error": ..., "exit_code": ...}``, so a
+script reading it always gets one.  Command-line mistakes argparse catches are handled
+the same way (:class:`ArgumentParser`), exit 2.
 """
 
 from __future__ import annotations

@@ -17,20 +17,12 @@ pytest.importorskip("rosbags")
 pytest.importorskip("pyarrow")
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import ROOT, assert_bad_input, assert_clean  # noqa: E402
-from sandbox import Sandbox  # noqa: E402
 
 from lerobot_fixture import koch_episode, write_calibration, write_dataset  # noqa: E402
 
 ROBOT = ROOT / "configs" / "robots" / "wx250s.toml"
 KOCH = ROOT / "configs" / "robots" / "koch_v1_1.toml"
 WAVE = ROOT / "configs" / "motions" / "wave_hello.toml"
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 @pytest.fixture(scope="module")
@@ -163,6 +155,7 @@ def test_a_refused_ros_trajectory_touches_no_servo(sandbox, world, tmp_path):
     assert not (tmp_path / "b").exists()
 
 
+@pytest.mark.realtime
 def test_sigterm_during_a_run_with_a_bag_and_a_recording_leaves_both(sandbox, tmp_path):
     """A signal mid-stream: exit 143, the bag and the recording written up to there."""
     import signal

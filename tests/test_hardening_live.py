@@ -29,7 +29,6 @@ import pytest
 
 from adversarial.corpus import (ROBOT_FILE, assert_bad_input, children, process_gone,
                                wait_gone)
-from adversarial.sandbox import Sandbox
 from trajgen.log import REST, TickLog, load_events
 from trajgen.robot import load_robot
 
@@ -43,13 +42,6 @@ ENDS_WITHIN_S = 30
 
 
 # ---------------------------------------------------------------------------- flags
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
-
-
 @pytest.fixture
 def served(tmp_path):
     """A Unix socket someone answers on (as another live session would)."""
@@ -108,6 +100,7 @@ def test_every_flag_and_file_is_checked_before_any_port_opens(sandbox, tmp_path,
     assert not (tmp_path / "out").exists()                  # no default log either
 
 
+@pytest.mark.realtime
 def test_the_spy_sees_a_realtime_session_start_its_planning_process(sandbox, tmp_path):
     # what makes "nothing opened" above mean no planning process either
     answer = sandbox.cli(["live", ROBOT_FILE, "--clock", "realtime", "--log",

@@ -80,6 +80,7 @@ def _expected_exit(line: str) -> int:
     return int(found.group(1)) if found else 0
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("page", ["README.md", "docs/quickstart.md"])
 def test_the_tour_runs_in_a_fresh_shell_with_the_venv_activated(page):
     text = (ROOT / page).read_text().split("<!-- tour -->", 1)[1]
@@ -106,4 +107,5 @@ def test_the_two_commands_are_there_and_ci_runs_the_test_one():
     tests = _block_after("<!-- test-command -->")
     assert "trajgen run" in main and "pip install" in main
     assert "pytest" in tests and "pip install" in tests
+    assert re.search(r"pytest -n (2|auto)\b", tests), tests     # pytest-xdist, two CPUs
     assert "test-command" in (ROOT / ".ci" / "run").read_text()

@@ -55,7 +55,9 @@ nav:
       - ROS 2: bridges/ros2.md
       - Rerun: bridges/rerun.md
       - LeRobot: bridges/lerobot.md
+  - Long runs: long-runs.md
   - How it works: how-it-works.md
+  - Testing trajgen: testing.md
   - Reference:
       - Command line: cli.md
       - The CLI grammar: cli-grammar.md

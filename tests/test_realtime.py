@@ -250,13 +250,13 @@ class StallingMujoco(MujocoBackend):
         self.at, self.seconds, self.count = at, seconds, None
         self.writes = []
 
-    def write(self, positions, velocities=None):
+    def write(self, positions, velocities=None, offset=None):
         if self.count is not None:
             self.count += 1
             if self.count == self.at:
                 time.sleep(self.seconds)
         self.writes.append(np.array(positions))
-        return super().write(positions, velocities)
+        return super().write(positions, velocities, offset)
 
 
 def test_a_stall_of_a_realtime_stream_still_brakes_the_arm_to_rest(jerk_robot):

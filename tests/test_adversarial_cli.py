@@ -22,17 +22,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "adversarial"))
 from corpus import (DROP, MJCF_FILE, ROOT, assert_bad_input, assert_clean,  # noqa: E402
                     motion_doc, mutate, robot_doc, to_toml, untimed_doc)
-from sandbox import Sandbox  # noqa: E402
 
 BAD, ANY = "bad", "any"
 LONG = "n" * 300                      # a file name longer than NAME_MAX (255)
-
-
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
 
 
 # ---------------------------------------------------------------------------- motion files
@@ -526,7 +518,7 @@ RUN_FLAGS = [
     ("video-no-suffix", ["--video", "OUT/run"], ["video"]),
     ("plot-unknown-format", ["--plot", "OUT/run.xyz"], ["--plot"]),
     ("log-unknown-format", ["--log", "OUT/run.xyz"], ["--log"]),
-    ("speed-on-timed", ["--speed", "0.5"], ["speed"]),
+    ("speed-on-timed-above-1", ["--speed", "1.5"], ["speed"]),
     ("rate-1e-9", ["--rate", "1e-9"], ["--rate"]),
     ("rate-1e7", ["--rate", "1e7"], ["--rate"]),
     ("unknown-flag", ["--bogus"], ["--bogus"]),

@@ -29,7 +29,6 @@ import pytest
 
 from adversarial.corpus import (ROBOT_FILE, assert_bad_input, children, process_gone,
                                wait_gone)
-from adversarial.sandbox import Sandbox
 from trajgen.log import REST, TickLog, load_events
 from trajgen.robot import load_robot
 
@@ -43,13 +42,6 @@ ENDS_WITHIN_S = 30
 
 
 # ---------------------------------------------------------------------------- flags
-@pytest.fixture(scope="module")
-def sandbox():
-    box = Sandbox()
-    yield box
-    box.close()
-
-
 @pytest.fixture
 def served(tmp_path):
     """A Unix socket someone answers on (as another live session would)."""
@@ -108,6 +100,7 @@ def test_every_flag_and_file_is_checked_before_any_port_opens(sandbox, tmp_path,
     assert not (tmp_path / "out").exists()                  # no default log either
 
 
+@pytest.mark.realtime
 def test_the_spy_sees_a_realtime_session_start_its_planning_process(sandbox, tmp_path):
     # what makes "nothing opened" above mean no planning process either
     answer = sandbox.cli(["live", ROBOT_FILE, "--clock", "realtime", "--log",
@@ -358,7 +351,9 @@ def test_sigterm_while_a_socket_client_is_connected_and_not_reading(live_process
 
 
 def test_a_second_signal_during_the_brake_still_ends_at_rest(live_process, tmp_path):
-    p = live_process(tmp_path, "--clock", "realtime", "--max-gap", "0.5")
+    # (the servo alone: at the shipped limits this move needs more than the waist's
+    # 4.1 N m, which the feed-forward would refuse; issue 20 item 4 revisits the limits)
+    p = live_process(tmp_path, "--clock", "realtime", "--max-gap", "0.5", "--no-feedforward")
     p.started()
     far = [2.8, -0.3, 0.4, 2.5, 0.3, 2.8]                    # some 1.5 s away
     assert p.ask({"cmd": "move_to", "positions": far})["ok"]
@@ -471,6 +466,10 @@ def test_the_planning_process_killed_or_stopped_mid_follow(live_process, tmp_pat
     assert summary["stopped"] == "done" and summary["ok"]
     planning = summary["planning"]
     assert planning["pid"] == worker and planning["here"] > 0, planning
+    # planned here, under the ceiling just below a realtime stream where there is one
+    from test_realtime import PERMITTED
+
+    assert summary["scheduling"]["policy"] == ("fifo" if PERMITTED else "normal")
     notes = [e["note"] for e in summary["events"]["list"] if e["kind"] == "planner"]
     if how == signal.SIGKILL:
         assert len(notes) == 1 and "SIGKILL" in notes[0], notes

@@ -21,6 +21,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("trajgen", "sim")
 #: all of trajgen that sim/ may import
@@ -185,7 +187,10 @@ def test_sim_loads_no_trajgen_backend_or_command():
 #: trajgen's numeric core: the math, the representation, the check, repairs and timing
 CORE = ("trajgen.kernels", "trajgen.piecewise", "trajgen.splines", "trajgen.check",
         "trajgen.repair", "trajgen.timing", "trajgen.retiming", "trajgen.keyframes",
-        "trajgen.bounds", "trajgen.validate", "trajgen.scurve")
+        "trajgen.bounds", "trajgen.validate", "trajgen.scurve", "trajgen.jerk_timing")
+#: Where the core may import Ruckig (issue 21): the jerk-limited timing through waypoints
+#: plans each segment on it; nowhere else in the core.
+MAY_IMPORT_RUCKIG = {"trajgen.jerk_timing"}
 
 
 def _runtime_imports(path: Path) -> set[str]:
@@ -212,15 +217,25 @@ def test_the_numeric_core_imports_only_numpy_and_trajgen_errors():
     modules = _modules()
     offences = []
     for name in CORE:
+        also = {"ruckig"} if name in MAY_IMPORT_RUCKIG else set()
         for target in sorted(_runtime_imports(modules[name])):
-            if target not in allowed and target.split(".")[0] not in stdlib:
+            if target not in allowed | also and target.split(".")[0] not in stdlib:
                 offences.append(f"{name} imports {target}")
     assert not offences, "\n".join(offences)
 
 
+def test_only_the_online_planner_and_the_jerk_limited_timing_import_ruckig():
+    # issue 21: the numeric core's "numpy only" gives way there and nowhere else
+    modules = _modules()
+    users = sorted(name for name, path in modules.items()
+                   if any(t.split(".")[0] == "ruckig" for t in _runtime_imports(path)))
+    assert set(users) <= MAY_IMPORT_RUCKIG | {"trajgen.online"}, users
+    assert "trajgen.online" in users
+
+
 def test_importing_trajgen_and_its_cli_loads_nothing_numeric():
     # the console entry installs its signal handlers before numpy loads (trajgen.signals):
-    # the package's names load on first use (PEP 562), the verbs in build_parser
+    # the package's names load on first use (PEP 562), a verb when a command line names it
     code = ("import sys, trajgen, trajgen.cli\n"
             "heavy = [m for m in ('numpy', 'mujoco', 'matplotlib', 'trajgen.check')"
             " if m in sys.modules]\n"
@@ -258,3 +273,60 @@ print("ok")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, timeout=120)
     assert out.stdout.strip() == "ok", out.stderr
+
+
+#: what `trajgen --version` / `--help` must not load: the numeric stack and every verb
+HEAVY = ("numpy", "mujoco", "matplotlib", "rich", "scipy", "trajgen.commands.arguments")
+
+
+@pytest.mark.parametrize("flag", ["--version", "--help", "-h"])
+def test_version_and_help_import_no_numpy_nor_any_verb(flag):
+    # the real entry (python -m trajgen) in a fresh process; -X importtime names every
+    # module the process imported, on stderr
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "trajgen", flag],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    imported = {line.rsplit("|", 1)[1].strip() for line in proc.stderr.splitlines()
+                if line.startswith("import time:") and "|" in line}
+    assert "trajgen.cli" in imported, sorted(imported)
+    loaded = sorted(m for m in imported
+                    if m in HEAVY or m.startswith("trajgen.commands."))
+    assert loaded == [], loaded
+    if flag == "--version":
+        assert proc.stdout == f"trajgen {_version()}\n"
+    else:                                # every verb listed, with its one line of help
+        from trajgen.cli import COMMANDS
+
+        for name, _, text in COMMANDS:
+            assert name in proc.stdout and text.split()[0] in proc.stdout, name
+
+
+def _version() -> str:
+    text = (ROOT / "trajgen" / "__init__.py").read_text()
+    return text.split('__version__ = "', 1)[1].split('"', 1)[0]
+
+
+def test_a_command_line_imports_only_the_verb_it_names():
+    code = ("import sys\nfrom trajgen.cli import main\n"
+            "code = main(['bus-budget', '--servos', '6', '--baud', '1000000', '--json'])\n"
+            "verbs = sorted(m for m in sys.modules if m.startswith('trajgen.commands.'))\n"
+            "print(code, ' '.join(verbs), file=sys.stderr)")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    code, *verbs = proc.stderr.split()
+    assert code == "0" and '"max_rate_hz"' in proc.stdout, proc.stderr
+    assert verbs == ["trajgen.commands.bus_budget"], verbs
+
+
+def test_the_full_parser_still_has_every_verb_and_its_options():
+    # build_parser() without a verb (the docs' CLI reference, the fuzzers) adds them all
+    import argparse
+
+    from trajgen.cli import COMMANDS, build_parser
+
+    sub = next(a for a in build_parser()._actions
+               if isinstance(a, argparse._SubParsersAction))
+    assert list(sub.choices) == [name for name, _, _ in COMMANDS]
+    for name, parser in sub.choices.items():
+        assert any(a.option_strings != ["-h", "--help"] for a in parser._actions), name
+        assert parser.get_default("handler") is not None, name

@@ -36,6 +36,7 @@ SHIPPED = {
     "koch_v1_1": "koch_pick.toml",
     "open_manipulator_x": "omx_wave.toml",
     "aloha_vx300s": "bimanual_mirror.toml",
+    "wx250s_smooth": "c2_reach.toml",         # the WidowX with jerk limits: a c2 motion
 }
 #: A Bus Watchdog a loaded machine's pauses do not fire (the default is 100 ms): these
 #: tests are of tracking, not of the watchdog
@@ -69,11 +70,14 @@ def test_the_example_checks_clean(name, capsys):
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-def test_the_example_runs_on_mujoco_within_its_tolerances(name, capsys, tmp_path):
+@pytest.mark.parametrize("feedforward", [True, False], ids=["feedforward", "servo_alone"])
+def test_the_example_runs_on_mujoco_within_its_tolerances(name, capsys, tmp_path,
+                                                          feedforward):
     robot = _robot(name)
     code, summary, err = _cli(capsys, "run", MOTIONS / SHIPPED[name], "--backend", "mujoco",
                               "--clock", "lockstep", "--json", "--quiet", "--no-plot",
-                              "--log", tmp_path / "run.csv")
+                              "--log", tmp_path / "run.csv",
+                              *(() if feedforward else ("--no-feedforward",)))
     assert code == 0, err
     assert summary["stopped"] == "done" and summary["fault"] is None
     assert set(summary["margin"]) == set(robot.joint_names)
@@ -81,9 +85,11 @@ def test_the_example_runs_on_mujoco_within_its_tolerances(name, capsys, tmp_path
         margin = summary["margin"][joint.name]
         assert margin["path"] > 0 and margin["goal"] > 0, (joint.name, margin)
         # nor so loose that they would pass anything: within 10x of what the joint trails
-        # by (or of 0.03 rad, for a joint that hardly moves)
+        # by (or of 0.03 rad, for a joint that hardly moves) without the feed-forward, the
+        # arm the shipped tolerances were set for
         tracked = summary["tracking"][joint.name]["max"]
-        assert joint.path_tolerance <= 10 * max(tracked, 0.03), (joint.name, tracked)
+        if not feedforward:
+            assert joint.path_tolerance <= 10 * max(tracked, 0.03), (joint.name, tracked)
 
 
 def _model(name):
@@ -100,7 +106,7 @@ def test_the_mjcf_has_the_tool_site_and_a_home_keyframe_without_contacts(name):
         assert {"left/tool_tip", "right/tool_tip"} <= set(sites)
     keys = [model.key(i).name for i in range(model.nkey)]
     data = mujoco.MjData(model)
-    if name != "wx250s":            # wx250s.xml (kept as it was) starts at qpos0
+    if name not in ("wx250s", "wx250s_smooth"):   # wx250s.xml (kept as it was) starts at qpos0
         assert "home" in keys
         mujoco.mj_resetDataKeyframe(model, data, keys.index("home"))
     mujoco.mj_forward(model, data)
@@ -149,7 +155,7 @@ def test_each_joint_has_a_servo_position_actuator_and_feed_forward(name):
 @pytest.mark.parametrize("name", SHIPPED)
 def test_the_mjcf_declares_the_p_gain_and_kp_scales_with_stall_torque(name):
     robot, model = _model(name)
-    if name != "wx250s":       # wx250s.xml gains its numeric on the MuJoCo backend's branch
+    if name not in ("wx250s", "wx250s_smooth"):   # wx250s.xml gains its numeric on the MuJoCo backend's branch
         assert model.numeric("trajgen_position_p_gain").data[0] == 800
     for joint, mj in zip(robot.joints, robot.mjcf_joint_names):
         jid = model.joint(mj).id
@@ -207,6 +213,7 @@ def test_the_bimanual_pair_is_two_vx300s_on_two_buses():
                                               twin.path_tolerance, twin.goal_tolerance)
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("name", ["vx300s", "koch_v1_1", "open_manipulator_x"])
 def test_the_example_streams_to_the_emulated_chain_within_its_tolerances(name, capsys,
                                                                          tmp_path):
@@ -257,6 +264,7 @@ def _emulate_and_run(robot, motion, emulate_args, run_args, lines, tmp_path):
     return summary
 
 
+@pytest.mark.realtime
 def test_trajgen_emulate_serves_the_koch_and_run_streams_its_example(tmp_path):
     """The user's two commands, as the README gives them for the WidowX: ``trajgen emulate
     --robot CONFIG`` (first-order shafts, wall clock) prints its pty; ``trajgen run

@@ -134,6 +134,7 @@ def test_emulate_refuses_a_bad_hand_file_in_one_line(tmp_path):
 
 
 # ------------------------------------------------------------------ the hand moves the chain
+@pytest.mark.realtime
 @pytest.mark.parametrize("physics", ["first-order", "mujoco"])
 def test_the_hand_moves_servos_without_torque_and_not_those_with(tmp_path, physics):
     hand_path = _corner_hand(tmp_path)
@@ -222,6 +223,7 @@ def test_key_presses_capture_keyframes_at_the_hands_poses(tmp_path, capsys, phys
     assert 'positions = { "joint1" = ' in out.read_text()     # by name
 
 
+@pytest.mark.realtime
 def test_units_deg_write_degrees_and_joints_not_taught_hold(tmp_path):
     hand_path = _corner_hand(tmp_path)
     keys = _keys(tmp_path, "0.2\n1.0\n2.2\n2.3 q\n")
@@ -302,6 +304,7 @@ def test_fit_keyframes_meets_the_tolerance_for_every_kind_and_beats_every_kth():
 
 
 # ------------------------------------------------------------------ the written file runs
+@pytest.mark.realtime
 def test_the_taught_file_runs_on_mujoco_and_on_the_emulator(tmp_path):
     hand_path = _corner_hand(tmp_path)
     keys = _keys(tmp_path, "0.0\n0.6\n0.9\n1.5\n2.1\n2.2 q\n")
@@ -442,24 +445,19 @@ def test_teaching_a_robot_on_two_buses_with_one_hand_file(tmp_path):
     assert np.abs(motion.positions[:, 1:]).max() < 1e-9
 
 
-def test_the_readme_teach_example_runs_with_the_path_it_prints(tmp_path):
-    block = (ROOT / "README.md").read_text().split("<!-- teach -->", 1)[1]
-    serve, teach = re.search(r"```sh\n(.*?)```", block, re.S).group(1).strip().splitlines()
+def test_the_docs_teach_example_runs_as_written(tmp_path):
+    # docs/teach.md: one command, its emulator (the scripted hand) started and stopped
+    # by teach --emulate
+    block = (ROOT / "docs" / "teach.md").read_text().split("<!-- teach -->", 1)[1]
+    (teach,) = re.search(r"```sh\n(.*?)```", block, re.S).group(1).strip().splitlines()
+    assert "--emulate" in teach and "/dev/pts" not in teach
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     env["PATH"] = f"{Path(sys.executable).parent}:{env['PATH']}"
-    emulator = subprocess.Popen(["bash", "-c", "exec " + serve.partition("&")[0]], env=env,
-                                cwd=ROOT, stdout=subprocess.PIPE, text=True)
     out = tmp_path / "taught.toml"
-    try:
-        pty = emulator.stdout.readline().strip()
-        assert pty.startswith("/dev/pts/"), pty
-        command = teach.replace("/dev/pts/N", pty).replace("out/taught.toml", str(out))
-        proc = subprocess.run(["bash", "-c", command], env=env, cwd=ROOT,
-                              capture_output=True, text=True, timeout=120)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-    finally:
-        emulator.terminate()
-        assert emulator.wait(timeout=30) == 143
+    command = teach.replace("out/taught.toml", str(out))
+    proc = subprocess.run(["bash", "-c", command], env=env, cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
     motion = load_motion(out)
     assert motion.times.size == 4 and motion.kind == "monotone"
     # the hand rests at its poses when the keys are pressed: the file holds them, to a tick
@@ -469,6 +467,7 @@ def test_the_readme_teach_example_runs_with_the_path_it_prints(tmp_path):
     assert "keyframe 4 at 4.500 s" in proc.stdout and "clean" in proc.stdout
 
 
+@pytest.mark.realtime
 def test_realtime_teaching_takes_key_presses_from_a_pipe(tmp_path):
     # the realtime clock and the keyboard's stand-in: lines on stdin (q finishes)
     import time

@@ -31,6 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "configs" / "robots"
 MOTIONS = ROOT / "configs" / "motions"
 TOL_MM, TOL_DEG = 1.0, 1.0
+#: the tracking tolerance of the motions written here: above the 20-26 mm the arm sags
+#: without feed-forward (the shipped motions at the default are in test_tool_tracking.py)
+TRACKING = "tracking = { position_mm = 40.0, orientation_deg = 15.0 }"
 #: where each arm draws: a point in front of it at a comfortable height, tool pitch (deg)
 ARMS = {"vx300s": ((0.40, 0.0, 0.25), 50.0), "wx250s": ((0.32, 0.0, 0.20), 50.0)}
 
@@ -52,7 +55,7 @@ def _motion_file(tmp_path: Path, arm: str, keyframes: list[str], *, kind="catmul
     robot = robot or ROBOTS / f"{arm}.toml"
     text = (f'robot = "{robot}"\nspace = "tool"\nkind = "{kind}"\nunits = "deg"\n'
             f"tolerance = {{ position_mm = {TOL_MM}, orientation_deg = {TOL_DEG} }}\n"
-            f"{extra}\n" + "\n".join(keyframes))
+            f"{TRACKING}\n{extra}\n" + "\n".join(keyframes))
     path = tmp_path / name
     path.write_text(text)
     return path
@@ -443,8 +446,8 @@ def test_the_run_on_mujoco_keeps_the_tool_within_deviation_plus_tracking(name):
     arm = MujocoBackend(robot, rate_hz=robot.rate_hz, clock="lockstep")
     ticks = []
 
-    def recording_write(positions, velocities=None):
-        result = write(positions, velocities)
+    def recording_write(positions, *args):      # velocities (and a feed-forward offset)
+        result = write(positions, *args)
         jids = [arm.model.joint(n).id for n in robot.mjcf_joint_names]
         tip = arm.tool_position()
         lever = np.linalg.norm(tip - arm.data.xanchor[jids], axis=1)   # (J,) m
@@ -484,15 +487,19 @@ def test_check_plot_and_run_plot_of_a_tool_motion(tmp_path, capsys):
     assert "arc-joints.png" in capsys.readouterr().out
     assert (tmp_path / "arc.png").stat().st_size > 10_000
     assert (tmp_path / "arc-joints.png").stat().st_size > 10_000
-    assert main(["run", str(path), "--json", "--quiet", "--plot", str(tmp_path / "run.png"),
+    # run: a copy tracked loosely (test_tool_tracking.py runs the shipped one)
+    copy = tmp_path / "arc_copy.toml"
+    copy.write_text(path.read_text().replace('"../robots/', f'"{ROBOTS}/').replace(
+        "tolerance = {", f"{TRACKING}\ntolerance = {{"))
+    assert main(["run", str(copy), "--json", "--quiet", "--plot", str(tmp_path / "run.png"),
                  "--log", str(tmp_path / "run.csv")]) == 0
     files = json.loads(capsys.readouterr().out)["files"]
     assert Path(files["tool_plot"]).stat().st_size > 10_000
 
 
 def test_the_readme_tool_example_checks_clean(tmp_path):
-    readme = (ROOT / "README.md").read_text()
-    pattern = re.search(r"### Keyframing the tool\n.*?```toml\n(.*?)```", readme, re.S).group(1)
+    readme = (ROOT / "docs" / "tool-space.md").read_text()
+    pattern = re.search(r"## Keyframing the tool\n.*?```toml\n(.*?)```", readme, re.S).group(1)
     path = tmp_path / "readme_tool.toml"
     path.write_text(pattern.replace('"../robots/vx300s.toml"', f'"{ROBOTS / "vx300s.toml"}"'))
     motion = load_motion(path)

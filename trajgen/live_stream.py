@@ -41,6 +41,7 @@ from trajgen.backends.base import Backend, Status
 from trajgen.errors import InputError, TrajgenError
 from trajgen.log import (FAULT, LATE, MOTION, REST, SETTLE, SKIPPED, LiveLog, LogWriter,
                          in_tick_order)
+from trajgen.realtime import NORMAL, Scheduling, ceiling, permitted, realtime_priority
 from trajgen.robot import Robot
 from trajgen.stream import StopSignals, StreamResult, StreamStats, Streamer, wait_until
 
@@ -95,14 +96,19 @@ class LiveStreamer:
     log_path      .csv or .npz, written as the session goes (None: kept in memory only)
     flush_every   ticks between two appends to the log file
     step_margin, max_gap_s, path_tolerance, goal_tolerance, goal_time, late_tolerance,
-    spin_s        as for :class:`~trajgen.stream.Streamer`
+    spin_s        as for :class:`~trajgen.stream.Streamer` (no spin under SCHED_FIFO)
+    realtime_priority  on the realtime clock, the thread asks for SCHED_FIFO where the
+                  backend allows it (:attr:`~trajgen.backends.base.Backend.realtime_scheduling`)
+                  and the system permits it (:func:`trajgen.realtime.realtime_priority`);
+                  what it got is :attr:`scheduling`
     """
 
     def __init__(self, backend: Backend, robot: Robot, trajectory, *,
                  log_path: str | Path | None = None, flush_every: int = FLUSH_EVERY,
                  step_margin: float = 0.05, max_gap_s: float = 0.1, path_tolerance=None,
                  goal_tolerance=None, goal_time: float | None = None,
-                 late_tolerance: float = 0.25, spin_s: float = 0.001):
+                 late_tolerance: float = 0.25, spin_s: float = 0.001,
+                 realtime_priority: bool = True):
         self.checks = Streamer(backend, robot, step_margin=step_margin, max_gap_s=max_gap_s,
                                path_tolerance=path_tolerance, goal_tolerance=goal_tolerance,
                                goal_time=goal_time, late_tolerance=late_tolerance,
@@ -117,6 +123,10 @@ class LiveStreamer:
         self.log = LiveLog(self.joint_names, self.rate_hz)
         self.writer = None if log_path is None else LogWriter(log_path, self.log)
         self.flush_every = max(1, int(flush_every))
+        self.realtime_priority = bool(realtime_priority)
+        #: how the streaming thread is scheduled (:class:`~trajgen.realtime.Scheduling`),
+        #: set when it starts
+        self.scheduling: Scheduling = NORMAL
         self._cond = threading.Condition()
         self._allowed = 0            # lockstep: ticks below this may be streamed
         self._ending = False         # come to rest, then end
@@ -200,9 +210,51 @@ class LiveStreamer:
     def alive(self) -> bool:
         return not self.finished
 
+    def between_ticks(self) -> None:
+        """Under SCHED_FIFO on the realtime clock: block until the streaming thread has
+        just sent a tick (at most two periods), so that what the calling thread does next
+        with the interpreter's lock (a command's checks, reading its plan: a few 0.1 ms)
+        is done while the stream sleeps to its next deadline, not when that is due (the
+        stream would wait for the lock: late ticks).  Otherwise it returns at once."""
+        if self.lockstep or self.finished or not self.scheduling.realtime:
+            return
+        if threading.current_thread() is self._thread:
+            return
+        with self._cond:
+            k = self.done
+            self._cond.wait_for(lambda: self.done != k or self.finished, 2 * self.period)
+
+    def command_priority(self):
+        """A context for a command run by another thread of this process while the
+        stream runs: under SCHED_FIFO just below the streaming thread's priority when
+        that has it (:func:`trajgen.realtime.ceiling`: a preempted thread holding the
+        interpreter's lock would hold up the ticks), else nothing changes."""
+        sched = self.scheduling
+        if not sched.realtime or self.finished:
+            return contextlib.nullcontext(False)
+        return ceiling(max(1, sched.priority - 1))
+
     # -- the thread ------------------------------------------------------------------
+    def _schedule(self) -> None:
+        """On the realtime clock, this thread under SCHED_FIFO where the backend and the
+        system allow it (:mod:`trajgen.realtime`: on a busy machine the normal policy
+        leaves it waiting for a CPU past its ticks, planning or not)."""
+        if self.lockstep:
+            self.scheduling = Scheduling("normal", None, "normal scheduling: the lockstep "
+                                                         "clock has no deadlines")
+        elif not self.realtime_priority:
+            self.scheduling = Scheduling("normal", None, "normal scheduling: realtime "
+                                                         "priority not asked for")
+        elif not getattr(self.backend, "realtime_scheduling", False):
+            self.scheduling = Scheduling(
+                "normal", None, f"normal scheduling: backend {self.backend.name!r} does "
+                                "not take realtime priority (its reads and writes may poll)")
+        else:
+            self.scheduling = realtime_priority()
+
     def _run(self) -> None:
         try:
+            self._schedule()
             self._loop()
         except BaseException as exc:          # a bug or an unexpected backend exception
             self.error = exc
@@ -227,7 +279,9 @@ class LiveStreamer:
         backend, checks, traj, log = self.backend, self.checks, self.trajectory, self.log
         read, write = backend.read, backend.write
         period, lockstep = self.period, self.lockstep
-        perf, sleep, spin = time.perf_counter, time.sleep, checks.spin_s
+        perf, sleep = time.perf_counter, time.sleep
+        # under SCHED_FIFO the sleep ends on time; a spin would hold a CPU from everyone
+        spin = 0.0 if self.scheduling.realtime else checks.spin_s
         late_after = checks.late_tolerance * period
         budget = checks.step_budget
         path_tol, goal_tol = checks.path_tolerance, checks.goal_tolerance
@@ -236,6 +290,13 @@ class LiveStreamer:
         rest_ticks = int(REST_TIMEOUT_S * self.rate_hz)
         held = backend.held_setpoint()
         last_q = None if held is None else np.asarray(held, dtype=float)
+        # the feed-forward (trajgen.feedforward): each tick's offset from its commanded
+        # state, within its slew bound of the last one sent (from what the backend holds)
+        ff = getattr(backend, "feedforward", None)
+        held_offset = backend.held_offset() if ff is not None else None
+        last_offset = (np.zeros(len(self.joint_names)) if held_offset is None
+                       else np.asarray(held_offset, dtype=float))
+        offset = None
         last = -1                           # the last tick sent (-1: none yet)
         # the last two (tick, setpoint) sent, for the acceleration guard: the session
         # starts at rest at the held setpoint (or at its first setpoint)
@@ -306,6 +367,10 @@ class LiveStreamer:
             if breach is None and recent:
                 breach = checks.acceleration_breach(
                     [recent[0][0], recent[1][0], k], np.array([recent[0][1], recent[1][1], q]))
+            if breach is None and ff is not None:
+                # a torque or a setpoint beyond the servo's: this tick is not sent
+                offset, breach = ff.step(q, v, np.asarray(st.acceleration, dtype=float),
+                                         last_offset, k)
             if breach is not None:
                 if braking or not breach.startswith("stall") or not self._brake_after_stall(
                         k, breach, sent_state):
@@ -350,8 +415,10 @@ class LiveStreamer:
                                 f"off at tick {k} (t={k * period:.2f} s, tolerance "
                                 f"{path_tol[j]:g} rad)", braking)
                     break
-            result = write(q, v)
+            result = write(q, v) if offset is None else write(q, v, offset)
             log.actual[k] = perf() - t0
+            if offset is not None:
+                last_offset = offset
             if not lockstep:
                 lateness.append(behind)
                 if behind > late_after:
@@ -462,7 +529,7 @@ class Arm:
         self.joint_names = streamer.joint_names
         self.rate_hz = streamer.rate_hz
 
-    def _change(self, kind: str, *args):
+    def _change(self, kind: str, *args, **options):
         """Call the live trajectory's ``kind`` with ``args`` (it validates them and records
         every refusal, bad input included, as an event)."""
         try:
@@ -471,28 +538,44 @@ class Arm:
             if not self._streamer.finished:     # braking after a stall: still logged
                 self.trajectory.record_refusal(kind, str(exc))
             raise
-        return getattr(self.trajectory, kind)(*args)
+        # the new keyword arguments only where given: an old call is made as before
+        options = {k: v for k, v in options.items() if v is not None}
+        with self._streamer.command_priority():
+            self._streamer.between_ticks()
+            return getattr(self.trajectory, kind)(*args, **options)
 
-    def move_to(self, positions: npt.ArrayLike | dict, duration: float | None = None):
+    def move_to(self, positions: npt.ArrayLike | dict, duration: float | None = None, *,
+                velocities=None, accelerations=None, sync: str | None = None):
         """Go to ``positions`` and come to rest there, from the state at the switch tick;
         ``duration`` s (None: as fast as the limits allow).  A ``{joint: rad}`` dict that
-        leaves joints out holds them at their current goal."""
-        return self._change("move_to", positions, duration)
+        leaves joints out holds them at their current goal.  ``velocities`` (rad/s) and
+        ``accelerations`` (rad/s^2, jerk-limited robots): pass the goal so, then brake to
+        rest; ``sync``: "time" | "phase" | "none" (see
+        :meth:`trajgen.live.LiveTrajectory.move_to`)."""
+        return self._change("move_to", positions, duration, velocities=velocities,
+                            accelerations=accelerations, sync=sync)
 
-    def replace(self, keyframes):
+    def replace(self, keyframes, *, sync: str | None = None):
         """Replace the motion from the switch tick with ``keyframes`` [(time s from the
         switch tick or None, positions)], ending at rest; a keyframe's ``{joint: rad}``
         that leaves joints out holds them where the keyframe before (the first: the
         current goal) leaves them."""
-        return self._change("replace", keyframes)
+        return self._change("replace", keyframes, sync=sync)
+
+    def jog(self, velocities: npt.ArrayLike | dict, *, sync: str | None = None):
+        """Hold ``velocities`` (rad/s) until the next change, braking to rest in time for
+        the first joint limit in the way."""
+        return self._change("jog", velocities, sync=sync)
 
     def append(self, keyframes):
         """Extend the motion's tail with ``keyframes`` (times from the end of the tail)."""
         return self._change("append", keyframes)
 
-    def follow(self, positions: npt.ArrayLike | dict, stamp: float | None = None):
-        """One target of a stream (``stamp``: the sender's clock, s)."""
-        return self._change("follow", positions, stamp)
+    def follow(self, positions: npt.ArrayLike | dict, stamp: float | None = None, *,
+               follow_delay_s: float | None = None):
+        """One target of a stream (``stamp``: the sender's clock, s; ``follow_delay_s``:
+        the delay for this target, default chosen from the measured jitter)."""
+        return self._change("follow", positions, stamp, follow_delay_s=follow_delay_s)
 
     def stop(self):
         """Brake to rest within the limits along the current direction of motion."""
@@ -620,16 +703,29 @@ def start_session(backend: Backend, robot: Robot, *, lookahead_s: float | None =
     realtime = backend.clock != "lockstep"
     trajectory = LiveTrajectory(robot, backend.rate_hz, start_pose(backend),
                                 clock=clock if realtime else None, **traj_options)
+    ff = getattr(backend, "feedforward", None)
+    if ff is not None:
+        # a change whose torque or setpoints are beyond the servo's is refused as planned
+        trajectory.feedforward_check = ff.piece_breach
     if realtime if planning_process is None else planning_process:
         # planning in this process would hold the GIL from the stream: in another one
-        # (lockstep sessions wait for their plans anyway, deterministic and fast here)
+        # (lockstep sessions wait for their plans anyway, deterministic and fast here).
+        # Niced, so that the stream comes first, unless the stream will be under
+        # SCHED_FIFO, which puts it first whatever the planner's niceness: a niced
+        # planner on a busy machine then only answers too late (past its timeout the
+        # plans are made here, measured: half of them at load 12)
         signals = StopSignals.active()
-        trajectory.start_planning_process().wait_ready(
+        first = (realtime and options.get("realtime_priority", True)
+                 and getattr(backend, "realtime_scheduling", False) and permitted())
+        trajectory.start_planning_process(nice=0 if first else None).wait_ready(
             PLANNER_START_WAIT_S,
             cancel=None if signals is None else lambda: signals.signum is not None)
     try:
         streamer = LiveStreamer(backend, robot, trajectory, log_path=log, **options)
         box.append(streamer)
+        if trajectory.planning_process is not None:
+            # the plan is read between two ticks, as the command is checked (Arm)
+            trajectory.planning_process.before_reading = streamer.between_ticks
         streamer.start()
     except BaseException:
         trajectory.close()
@@ -651,8 +747,8 @@ def live(backend: Backend, robot: Robot, *, lookahead_s: float | None = None,
     planning_process  plan the changes in a planning process (None: on the realtime
                  clock; see :meth:`~trajgen.live.LiveTrajectory.start_planning_process`)
     options      for :class:`LiveStreamer` (path_tolerance, goal_tolerance, goal_time,
-                 max_gap_s, step_margin, flush_every) and :class:`~trajgen.live.LiveTrajectory`
-                 (follow_delay_s, follow_gap_s)
+                 max_gap_s, step_margin, flush_every, spin_s, realtime_priority) and
+                 :class:`~trajgen.live.LiveTrajectory` (follow_delay_s, follow_gap_s)
 
     An exception in the streaming thread is raised in the caller (at its next call, or
     on leaving the block); a fault is :class:`StreamFault`.

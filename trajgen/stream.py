@@ -45,7 +45,11 @@ Safety guards, whatever the trajectory says:
   of a move-to-start and of the motion the streamer holds it (log phase SETTLE) until every joint is within its goal tolerance
   of it, for at most ``goal_time`` s.  A move-to-start that does not arrive never starts
   the motion.  Any breach is a fault naming the joint, the time, the error and the
-  tolerance, and the backend's stop policy is applied.
+  tolerance, and the backend's stop policy is applied;
+* a tool-space motion's tool (``tool``, a :class:`~trajgen.tool_tracking.ToolTracking`):
+  on every tick of the motion, after the joints' path tolerance, the measured tool
+  against the commanded tool within the motion's tracking tolerance; a breach is a
+  fault in the same way, naming the time, the mm and the deg.
 
 The result reports what was sent (:meth:`StreamResult.summary`): per joint the largest
 |jerk| and the largest acceleration jump, exact from the trajectory pieces over the span
@@ -65,7 +69,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -79,6 +83,13 @@ from trajgen.robot import Robot, check_goal_time, check_tolerance
 from trajgen.signals import Interrupted, note_signal
 from trajgen.splines import hermite
 from trajgen.timing import plan_times, rest_to_rest_duration, stretch
+
+#: s: the shortest move-to-start when the feed-forward's offset at the first setpoint is
+#: more than a step from the one the servo holds (a bus holding its sagged present pose):
+#: the time the arm has to rise onto the plan before the motion starts
+FEEDFORWARD_LIFT_S = 0.3
+if TYPE_CHECKING:                       # a tool-space motion's per-tick check
+    from trajgen.tool_tracking import ToolTracking
 
 #: the acceleration guard's margins: relative to max_acceleration / rate^2, and in rad
 ACCELERATION_MARGIN = 1e-9
@@ -94,12 +105,15 @@ class MoveToStart:
     duration: float            # s
     ticks: int
     settle_ticks: int = 0      # ticks held at the goal until the arm arrived (or gave up)
+    lift: bool = False         # at least FEEDFORWARD_LIFT_S: the feed-forward lifts the arm
 
     def describe(self, joint_names) -> str:
         d = np.abs(self.goal - self.start)
         j = int(np.argmax(d))
+        lift = (" (at least the feed-forward's lift from the servo's sag)" if self.lift
+                else "")
         return (f"move to start: {self.duration:.2f} s ({self.ticks} ticks), largest offset "
-                f"{d[j]:.3f} rad at {joint_names[j]}")
+                f"{d[j]:.3f} rad at {joint_names[j]}{lift}")
 
 
 @dataclass
@@ -130,6 +144,11 @@ class StreamResult:
     #: what was sent (:func:`sent_jerk`); None where the streamer did not know the pieces
     jerk: dict | None = None
     acceleration_jump: dict | None = None
+    #: the feed-forward of the run (:func:`feedforward_summary`), None when it was off
+    feedforward: dict | None = None
+    #: a tool-space motion's :class:`~trajgen.tool_tracking.ToolTracking` (its figures
+    #: per tick of the motion), or None
+    tool: "ToolTracking | None" = None
 
     def add_fault(self, reason: str) -> None:
         """Make the run a fault with ``reason`` (after any fault already named); a signal
@@ -198,14 +217,25 @@ class StreamResult:
                 "jerk": None if self.jerk is None else dict(self.jerk),
                 "acceleration_jump": (None if self.acceleration_jump is None
                                       else dict(self.acceleration_jump)),
+                "feedforward": self.feedforward,
                 "tolerance": None if self.path_tolerance is None else {
                     "goal_time": self.goal_time,
                     "joints": {name: {"path": float(self.path_tolerance[j]),
                                       "goal": float(self.goal_tolerance[j])}
                                for j, name in enumerate(self.log.joint_names)}},
+                "tool": None if self.tool is None else self.tool.summary(),
                 "log": None if self.log_path is None else str(self.log_path),
                 "stopped": self.stopped, "fault": self.fault,
                 "signal": None if self.signal is None else signal.Signals(self.signal).name}
+
+
+def feedforward_summary(joint_names, offset: np.ndarray, torque: np.ndarray) -> dict:
+    """The ``feedforward`` section of a run's summary: per joint the largest |offset|
+    (rad) sent on top of the plan and the largest |torque| (N m) the plan needed."""
+    worst_o = np.abs(offset).max(axis=0) if len(offset) else np.zeros(len(joint_names))
+    worst_t = np.abs(torque).max(axis=0) if len(torque) else np.zeros(len(joint_names))
+    return {"joints": {n: {"offset_max": float(o), "torque_max": float(t)}
+                       for n, o, t in zip(joint_names, worst_o, worst_t)}}
 
 
 def sent_jerk(spans, joint_names) -> tuple[dict[str, float], dict[str, float]]:
@@ -305,6 +335,13 @@ def _sample(traj: PiecewiseCubic, t: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return traj(t), traj(t, derivative=1)
 
 
+def _accelerate(traj: PiecewiseCubic, t: np.ndarray) -> np.ndarray:
+    """Accelerations (N, J) at times t (N,); 0 at and after the end (held at rest)."""
+    a = traj(t, derivative=2)
+    a[np.asarray(t) >= traj.t_end] = 0.0
+    return a
+
+
 class Streamer:
     """Streams trajectories to one open backend at the backend's rate and clock.
 
@@ -333,6 +370,9 @@ class Streamer:
     progress         called as ``progress(k, n_ticks, error_max, lateness)`` every
                      ``progress_every`` ticks (error_max: max |measured - commanded| at that
                      tick, rad; lateness: s after the deadline, 0 in lockstep)
+    log_every        the log file keeps the first tick and every ``log_every``-th after it
+                     (the run's figures come from every tick)
+    log_progress     called as ``log_progress(rows written, rows)`` while the log is written
     """
 
     def __init__(self, backend: Backend, robot: Robot, *, step_margin: float = 0.05,
@@ -342,8 +382,13 @@ class Streamer:
                  announce: Callable[[str], None] | None = None,
                  progress: Callable[[int, int, float, float], None] | None = None,
                  progress_every: int | None = None, path_tolerance=None,
-                 goal_tolerance=None, goal_time: float | None = None):
+                 goal_tolerance=None, goal_time: float | None = None, log_every: int = 1,
+                 log_progress: Callable[[int, int], None] | None = None):
         self.backend = backend
+        if isinstance(log_every, bool) or not isinstance(log_every, int) or log_every < 1:
+            raise InputError("log_every must be a whole number of ticks >= 1",
+                             key="log_every", value=log_every)
+        self.log_every, self.log_progress = log_every, log_progress
         self.joint_names = list(robot.joint_names)
         self.lower, self.upper = robot.lower, robot.upper
         self.max_velocity, self.max_acceleration = robot.max_velocity, robot.max_acceleration
@@ -351,6 +396,8 @@ class Streamer:
         #: of the S-curve move-to-start where it has either (Robot.planning_jerk)
         self.max_jerk = getattr(robot, "max_jerk", None)
         self.max_acceleration_jump = getattr(robot, "max_acceleration_jump", None)
+        #: the backend's feed-forward (:mod:`trajgen.feedforward`), or None
+        self.feedforward = getattr(backend, "feedforward", None)
         self.planning_jerk = getattr(robot, "planning_jerk", None)
         if list(backend.joint_names) != self.joint_names:
             raise InputError(f"backend joints {list(backend.joint_names)} differ from the "
@@ -546,9 +593,12 @@ class Streamer:
 
     # -- the run ------------------------------------------------------------------------
     def run(self, traj: PiecewiseCubic, report: CheckReport | None,
-            log_path: str | Path | None = None) -> StreamResult:
+            log_path: str | Path | None = None,
+            tool: "ToolTracking | None" = None) -> StreamResult:
         """Stream ``traj`` once; ``report`` is its exact check (from rest), which must
-        have no hard violation.
+        have no hard violation.  tool: a tool-space motion's
+        :class:`~trajgen.tool_tracking.ToolTracking`, given the motion's setpoints before
+        the first write and every motion tick's measured joints (None: no tool check).
 
         Raises CheckFailed (hard violations) or InputError (joint mismatch) before anything
         is sent; every other ending is a :class:`StreamResult`.
@@ -565,6 +615,10 @@ class Streamer:
         t_motion = traj.t0 + np.minimum(np.arange(n_motion) / rate,
                                                                 duration)
         q, v = _sample(traj, t_motion)
+        ff = self.feedforward
+        a = _accelerate(traj, t_motion) if ff is not None else None
+        if tool is not None:
+            tool.prepare(q)
 
         state = self.backend.read()
         measured = np.asarray(state.positions, dtype=float)
@@ -584,13 +638,20 @@ class Streamer:
         budget = self.step_budget
         jump = held is not None and bool((np.abs(q[0] - held) > budget).any())
         start = measured if held is None else held
+        # the feed-forward's offset at the first setpoint, far from the one the servo
+        # holds (a bus opens holding its present pose, sagged): the arm is lifted onto the
+        # plan during a move-to-start of at least FEEDFORWARD_LIFT_S, not by the motion
+        held_offset = None if ff is None else self.backend.held_offset()
+        lift = (ff is not None and self.move_to_start and np.isfinite(start).all()
+                and bool((np.abs(ff.at_rest(q[0]) - (0.0 if held_offset is None
+                                                      else held_offset)) > budget).any()))
         if state.fault:
             fault = f"backend fault before the first tick: {state.fault}"
         elif not np.isfinite(measured).all():
             j = int(np.flatnonzero(~np.isfinite(measured))[0])
             fault = (f"the measured start pose is unknown: {self.joint_names[j]} read as "
                      f"{measured[j]}")
-        elif np.max(offset) > self.start_tolerance or jump:
+        elif np.max(offset) > self.start_tolerance or jump or lift:
             j = int(np.argmax(offset))
             if not self.move_to_start:
                 fault = (f"measured pose is {offset[j]:.3f} rad from the first setpoint at "
@@ -603,15 +664,20 @@ class Streamer:
                              "step) and move-to-start was refused")
             else:
                 mts_traj, duration = self.plan_move_to_start(start, q[0])
+                if lift and duration < FEEDFORWARD_LIFT_S:
+                    longer = math.ceil(FEEDFORWARD_LIFT_S * rate - 1e-9) / rate
+                    mts_traj, duration = stretch(mts_traj, longer / duration), longer
                 fault = self._move_to_start_breach(mts_traj)
                 spans[0] = mts_traj
                 n_mts = int(round(duration * rate))
                 qm, vm = _sample(mts_traj, np.arange(n_mts) / rate)
-                mts = MoveToStart(start.copy(), q[0].copy(), duration, n_mts)
+                mts = MoveToStart(start.copy(), q[0].copy(), duration, n_mts, lift=lift)
                 if self.announce:
                     self.announce(mts.describe(self.joint_names))
                 q = np.vstack([qm, q])
                 v = np.vstack([vm, v])
+                if a is not None:
+                    a = np.vstack([_accelerate(mts_traj, np.arange(n_mts) / rate), a])
                 phase_split = n_mts
         # Each goal (the first setpoint after a move-to-start, the last of the motion) is
         # held for up to goal_time, until the arm is within its goal tolerance: the rows
@@ -628,6 +694,16 @@ class Streamer:
         parts_v += [v[phase_split:], hold]
         q, v = np.vstack(parts_q), np.vstack(parts_v)
         n = len(q)
+        offset = None
+        if a is not None:
+            parts_a = [a[:phase_split]] + ([hold] if mts is not None else [])
+            a = np.vstack(parts_a + [a[phase_split:], hold])
+            # the rows' times from the motion's start (a move-to-start's are negative)
+            m0 = phase_split + (n_settle if mts is not None else 0)
+            planned = ff.plan(q, v, a, start=self.backend.held_offset(),
+                              times=(np.arange(n) - m0) / rate)   # refused: raises
+            offset = planned.offset
+            ff_summary = feedforward_summary(self.joint_names, offset, planned.torque)
         log = TickLog(n, self.joint_names, rate)
         log.scheduled[:] = np.arange(n) / rate
         log.phase[:phase_split] = MOVE_TO_START
@@ -647,7 +723,10 @@ class Streamer:
                 self.announce(f"streaming {n - n_settle - (0 if mts is None else n_settle)} "
                               f"ticks at {rate:g} Hz ({self.clock} clock), holding each "
                               f"goal up to {self.goal_time:g} s")
-            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle)
+            result = self._stream(q, v, log, mts, log_path, settle_a, n_settle, offset, tool)
+        if offset is not None:
+            result.feedforward = ff_summary
+        result.tool = tool
         result.jerk, result.acceleration_jump = sent_jerk(self._reached(log, *spans),
                                                           self.joint_names)
         return result
@@ -690,7 +769,9 @@ class Streamer:
         over = np.where(np.isfinite(err), err - self.goal_tolerance, np.inf)
         return int(np.argmax(over))
 
-    def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle) -> StreamResult:
+    def _stream(self, q, v, log: TickLog, mts, log_path, settle_a, n_settle,
+                offset: np.ndarray | None = None,
+                tool: "ToolTracking | None" = None) -> StreamResult:
         backend = self.backend
         read, write = backend.read, backend.write
         n = len(q)
@@ -763,7 +844,8 @@ class Streamer:
                         # first setpoint is sent now
                         a0, a1 = settle_a
                         drop = a1 - k
-                        for arr in (q, v, phase):
+                        for arr in (q, v, phase) if offset is None else (q, v, phase,
+                                                                          offset):
                             arr[k:n - drop] = arr[a1:n].copy()
                         n -= drop
                         m0 = k
@@ -819,6 +901,13 @@ class Streamer:
                                  f"at t={at:.2f} s{during} (tolerance {path_tol[j]:g} rad)")
                         log.n = k + 1
                         break
+                if ph == MOTION and tool is not None:
+                    breach = tool.check(k - m0, measured[k])
+                    if breach is not None:
+                        status[k] = FAULT
+                        stopped, fault = "fault", breach
+                        log.n = k + 1
+                        break
                 if k - last > max_gap_ticks:
                     # After skipped ticks the robot last got q[last]: it gets q[k] one
                     # period later.  Every step of q was checked, so that jump is within
@@ -835,7 +924,8 @@ class Streamer:
                              "once")
                     log.n = k + 1
                     break
-                result = write(q[k], v[k])
+                result = (write(q[k], v[k]) if offset is None else
+                          write(q[k], v[k], offset[k]))
                 actual[k] = perf() - t0
                 if realtime:
                     lateness[k] = behind
@@ -901,7 +991,8 @@ class Streamer:
         finally:
             if log_path is not None:
                 try:
-                    result.log_path = result.log.save(log_path)
+                    result.log_path = result.log.save(log_path, every=self.log_every,
+                                                      progress=self.log_progress)
                 except OSError as exc:
                     result.add_fault(f"writing the log {log_path} failed: "
                                      f"{exc.strerror or exc}")

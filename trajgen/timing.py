@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+import trajgen.jerk_timing as jerk_timing
 import trajgen.scurve as scurve
 from trajgen.bounds import MAX_DURATION_S
 from trajgen.check import check_trajectory, limit_stretch
@@ -104,17 +105,16 @@ def _check_inside(p, lower, upper, names):
                              expected=f"{bound_text} ({side} limit)")
 
 
-def _check_length(p, v_lim, a_lim, holds, hold, j_lim=None) -> None:
+def _check_length(p, v_lim, a_lim, holds, hold, jerk_times=None) -> None:
     """Refuse a plan longer than MAX_DURATION_S before computing it, from the
     rest-to-rest duration of each move (a plan's own scale; the jerk-limited one too
-    where j_lim is given): a longer one is no motion to stream, and its arithmetic could
-    leave float64."""
+    where its times (S, J) at these limits are given): a longer one is no motion to
+    stream, and its arithmetic could leave float64."""
     with np.errstate(all="ignore"):
         d = np.diff(p, axis=0)[~holds]
         moves = _rest_to_rest(d, v_lim, a_lim)
-        if j_lim is not None and d.size:
-            moves = np.maximum(moves, np.max(scurve.rest_to_rest_time(d, v_lim, a_lim,
-                                                                      j_lim), axis=-1))
+        if jerk_times is not None and d.size:
+            moves = np.maximum(moves, np.max(jerk_times[~holds], axis=-1))
         total = float(np.sum(moves)) + hold * int(np.count_nonzero(holds))
     if not total <= MAX_DURATION_S:
         raise InputError(f"the motion would take about {total:.3g} s", key="positions",
@@ -210,15 +210,20 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     2 K J rounds.  Each joint moves monotonically between waypoints, so it never leaves
     a keyframe bracket or the joint limits.
 
-    max_jerk (rad/s^3, scalar or (J,), positive and finite; kind = "hermite" only): the
-    same planner with jerk-limited (S-curve) profiles of :mod:`trajgen.scurve` instead
-    of accelerate / cruise / decelerate: every waypoint is passed at zero acceleration,
-    each speed change is an acceleration pulse ramping at +-max_jerk (with a plateau at
-    max_acceleration where it is long enough), so the acceleration is continuous
-    everywhere and |jerk| <= max_jerk; waypoint speeds are chosen as above (safe speeds:
-    w0 t(w0) + w1 t(w1) <= d_k, t the pulse time), each joint still moves monotonically
-    between waypoints.  The trajectory's kind is "jerk_limited"; the speed factor
-    scales jerks by speed^3.  The exact checker proves jerk too.
+    max_jerk (rad/s^3, scalar or (J,), positive and finite; kind = "hermite" only):
+    :func:`trajgen.jerk_timing.plan_through`: a joint that turns at a waypoint passes it
+    at zero velocity with up to max_acceleration pointing back into both segments, one
+    that keeps its direction passes it moving at zero acceleration, and each segment is
+    Ruckig's time-synchronised jerk-limited move between those states (states scaled
+    down where a joint would not move one way); the acceleration is continuous
+    everywhere, |jerk| <= max_jerk, and each joint moves monotonically between waypoints.
+    Proven by the exact checker: limits, jerk, no velocity or acceleration jump, and the
+    waypoint brackets exactly (:func:`within_brackets`).  Where that proof fails (float64
+    at limits of wildly different scale), the zero-acceleration planner runs instead:
+    the Hermite planner above with S-curve profiles of :mod:`trajgen.scurve` (every
+    waypoint at zero acceleration, each speed change a pulse ramping at +-max_jerk,
+    safe speeds w0 t(w0) + w1 t(w1) <= d_k, t the pulse time).  The trajectory's kind is
+    "jerk_limited"; the speed factor scales jerks by speed^3.
     """
     p = _waypoints(positions)
     K, J = p.shape
@@ -245,7 +250,13 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
         v_lim, a_lim = vmax * speed, amax * speed * speed
         j_lim = None if jmax is None else jmax * speed ** 3
     holds = _hold_segments(p)
-    _check_length(p, v_lim, a_lim, holds, hold, j_lim)
+    # jerk-limited rest-to-rest times (S, J) at full speed: the length check's (at the
+    # speed's limits they are these / speed, the scaling law) and the planner's
+    rest = None
+    if jmax is not None:
+        with np.errstate(all="ignore"):
+            rest = scurve.rest_to_rest_time(np.diff(p, axis=0), vmax, amax, jmax)
+    _check_length(p, v_lim, a_lim, holds, hold, None if rest is None else rest / speed)
     # The plan is made at full speed and stretched by 1 / speed, coefficient by
     # coefficient: planning at the slower limits is the same in exact arithmetic, but not
     # in float64 (the planners' floors, _MIN_STEP and the knot merges, are absolute, and
@@ -254,22 +265,73 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     hold_full = float(hold) * speed
     # Limits of wildly different scale (1e308 rad/s against 1 rad/s^2) can take the
     # planners' squares past float64: that shows as a plan that is not a trajectory.
+    def planned(planner, *args):
+        try:
+            with np.errstate(all="ignore"):
+                out = planner(p, vmax, amax, *args)
+        except InputError:
+            raise InputError("limits too far apart in scale to plan in float64",
+                             key="max_velocity", value=describe(max_velocity),
+                             expected="velocity and acceleration limits of physical size "
+                                      f"against {describe(max_acceleration)}") from None
+        return out if out is None else _at_speed(*out, speed, v_lim, a_lim, j_lim)
+
+    if kind == "catmull_rom":
+        out = planned(_plan_catmull_rom, holds, hold_full, still_holds, joint_names)
+    elif jmax is None:
+        out = planned(_plan_hermite, holds, hold_full, joint_names)
+    else:
+        # Through the waypoints at non-zero acceleration where a joint turns, where that
+        # plan is proven continuous and within the waypoint brackets; else every waypoint
+        # at zero acceleration, as before.
+        out = _plan_jerk_through(p, vmax, amax, jmax, holds, hold_full, joint_names, rest)
+        if out is not None:
+            out = _proven_through(*out, p, speed, v_lim, a_lim, j_lim)
+        if out is None:
+            out = planned(_plan_jerk_limited, jmax, holds, hold_full, joint_names)
+            _prove_continuous(out[2], max_velocity, max_acceleration, max_jerk)
+            if not within_brackets(out[2], out[0], p):
+                raise RuntimeError("timing: a jerk-limited plan leaves a waypoint "
+                                   "bracket; please report")  # pragma: no cover
+    return TimingPlan(*out)
+
+
+def _plan_jerk_through(p, vmax, amax, jmax, holds, hold, names, rest):
+    """:func:`trajgen.jerk_timing.plan_through`, or None where it finds no plan (or
+    float64 cannot make one)."""
     try:
-        with np.errstate(all="ignore"):
-            if kind == "catmull_rom":
-                times, vel, traj = _plan_catmull_rom(p, vmax, amax, holds, hold_full,
-                                                     still_holds, joint_names)
-            elif jmax is not None:
-                times, vel, traj = _plan_jerk_limited(p, vmax, amax, jmax, holds,
-                                                      hold_full, joint_names)
-            else:
-                times, vel, traj = _plan_hermite(p, vmax, amax, holds, hold_full,
-                                                 joint_names)
+        return jerk_timing.plan_through(p, vmax, amax, jmax, holds, hold, _MIN_STEP,
+                                        names, rest)
     except InputError:
-        raise InputError("limits too far apart in scale to plan in float64",
-                         key="max_velocity", value=describe(max_velocity),
-                         expected="velocity and acceleration limits of physical size "
-                                  f"against {describe(max_acceleration)}") from None
+        return None
+
+
+def _proven_through(times, vel, traj, p, speed, v_lim, a_lim, j_lim):
+    """The plan through waypoints p at ``speed``, proven by the exact checker within the
+    limits (J,), continuous in velocity and acceleration and inside every waypoint
+    bracket; None where it is not (float64 could not keep it so)."""
+    try:
+        if speed != 1.0:
+            f = 1.0 / speed
+            times, vel, traj = times * f, vel / f, stretch(traj, f)
+        # one exact check: limits, continuity, and each piece within its own ends
+        report = check_trajectory(traj, None, None, v_lim, a_lim, from_rest=True,
+                                  max_jerk=j_lim, max_acceleration_jump=0.0)
+        if (report.count("velocity_jump") or report.count("acceleration_jump")
+                or report.count("bracket")):
+            return None
+        if report.hard:                          # a rounding stretch: follow it exactly
+            times, vel, traj = _at_speed(times, vel, traj, 1.0, v_lim, a_lim, j_lim)
+            if _discontinuity(traj) is not None or not within_brackets(traj, times, p):
+                return None
+    except InputError:
+        return None
+    return (times, vel, traj) if _knots_within(traj, times, p, 1e-9) else None
+
+
+def _at_speed(times, vel, traj, speed, v_lim, a_lim, j_lim):
+    """A full-speed plan stretched by 1 / speed, then proven within the limits (a
+    rounding stretch where the exact checker asks for one)."""
     if speed != 1.0:
         f = 1.0 / speed
         times, vel, traj = times * f, vel / f, stretch(traj, f)
@@ -277,9 +339,42 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     if proven is not traj:                       # a rounding stretch: follow it exactly
         f = proven.duration / traj.duration
         times, vel, traj = times * f, vel / f, proven
-    if j_lim is not None:
-        _prove_continuous(traj, max_velocity, max_acceleration, max_jerk)
-    return TimingPlan(times, vel, traj)
+    return times, vel, traj
+
+
+def _discontinuity(traj: PiecewiseCubic):
+    """The first velocity or acceleration jump the exact checker finds (None: C2)."""
+    report = check_trajectory(traj, brackets=False, from_rest=True,
+                              max_acceleration_jump=0.0)
+    return report.hard[0] if report.hard else None
+
+
+def within_brackets(traj: PiecewiseCubic, times: np.ndarray, positions: np.ndarray,
+                    tolerance: float = 1e-9) -> bool:
+    """Exactly: every piece of ``traj`` between waypoint times (K,) s stays within its
+    waypoints' bracket [min(p_k, p_k+1), max(p_k, p_k+1)] (positions (K, J) rad) to
+    ``tolerance`` rad (a trajectory whose knots include switch times between the
+    waypoints, as the jerk-limited plans' do): each piece within the range of its own two
+    ends (its closed-form extrema, as the checker's "bracket" rows find them), and every
+    knot's value within its waypoints' bracket."""
+    _, crit = traj.critical_points(0)                              # (2, N, J)
+    start, end = traj.planes(0)[0], traj.segment_ends(0)
+    slack = tolerance * (1.0 + np.maximum(np.abs(start), np.abs(end)))
+    hi = np.maximum(crit[0], crit[1]) <= np.maximum(start, end) + slack
+    lo = np.minimum(crit[0], crit[1]) >= np.minimum(start, end) - slack
+    return bool(hi.all() and lo.all()) and _knots_within(traj, times, positions, tolerance)
+
+
+def _knots_within(traj, times, positions, tolerance) -> bool:
+    """Every knot value of traj (N + 1, J) within the bracket of the waypoint segment
+    (times (K,), positions (K, J)) it lies in, to tolerance (relative to 1 + |p|): with
+    each piece within the range of its ends, the whole curve is within the brackets (a
+    piece's end is the next one's start, to its rounding, which the slack covers)."""
+    seg = np.clip(np.searchsorted(times, traj.times, side="right") - 1, 0, len(times) - 2)
+    p0, p1 = positions[seg], positions[seg + 1]
+    slack = tolerance * (1.0 + np.maximum(np.abs(p0), np.abs(p1)))
+    x = traj.positions
+    return bool(((x >= np.minimum(p0, p1) - slack) & (x <= np.maximum(p0, p1) + slack)).all())
 
 
 def _prove_continuous(traj: PiecewiseCubic, max_velocity, max_acceleration,
@@ -287,10 +382,8 @@ def _prove_continuous(traj: PiecewiseCubic, max_velocity, max_acceleration,
     """A jerk-limited plan is continuous in velocity and acceleration, by the exact
     checker; at limits of wildly different scale (pulses of nanoseconds at knot times of
     hours) float64 cannot keep it so, and that is bad input, not a plan."""
-    report = check_trajectory(traj, brackets=False, from_rest=True,
-                              max_acceleration_jump=0.0)
-    if report.hard:
-        v = report.hard[0]
+    v = _discontinuity(traj)
+    if v is not None:
         size = abs(v.value - v.bound) if v.kind == "velocity_jump" else v.value
         raise InputError(f"limits too far apart in scale to plan continuously in float64 "
                          f"({v.kind} {size:.3g} at t = {v.time:.6g} s)", key="max_jerk",

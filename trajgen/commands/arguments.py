@@ -48,8 +48,9 @@ def add_policy_arguments(parser: argparse.ArgumentParser, *, overshoot: bool) ->
                             help="run a motion that leaves its keyframe brackets (inside "
                                  "every limit) instead of refusing it")
     parser.add_argument("--speed", type=float, default=None, metavar="S",
-                        help="speed factor in (0, 1] for keyframes without times "
-                             "(default: the file's `speed`, else 1)")
+                        help="speed factor in (0, 1]: keyframes without times are timed "
+                             "at it (default: the file's `speed`, else 1); timed keyframes "
+                             "play exactly 1/S times slower (every time stretched)")
     parser.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE, metavar="RAD",
                         help="how far the curve may leave a keyframe bracket "
                              f"(default {DEFAULT_TOLERANCE:g}, at most {MAX_TOLERANCE:g})")
@@ -103,8 +104,9 @@ def motion_from_args(args: argparse.Namespace) -> Motion:
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
     """The backend, its rate and clock, its stop policy, the tracking tolerances and the
     backend options (--mjcf, --port, --option KEY=VALUE, ...)."""
-    parser.add_argument("--backend", default="mujoco",
-                        help="backend name (mujoco, dynamixel or an installed plug-in)")
+    parser.add_argument("--backend", default=None,
+                        help="backend name: mujoco (the default), dynamixel (the default "
+                        "with --emulate) or an installed plug-in")
     parser.add_argument("--rate", type=float, metavar="HZ",
                         help="control rate (default: the robot config's rate_hz)")
     parser.add_argument("--clock", choices=["lockstep", "realtime"],
@@ -143,6 +145,15 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
                         "(repeatable; default: the robot config's)")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                         help="backend option, repeatable (see the backend's documentation)")
+
+
+def add_feedforward_argument(parser: argparse.ArgumentParser) -> None:
+    """``--no-feedforward`` (run, live): send the plan itself, no model feed-forward."""
+    parser.add_argument("--no-feedforward", action="store_true",
+                        help="send the plan itself as the setpoint: no offset by the torque "
+                             "the motion needs from the model (default: the MuJoCo backend "
+                             "feeds forward; the dynamixel one where every joint has a "
+                             "stiffness; see docs/feedforward.md)")
 
 
 def check_backend_numbers(args: argparse.Namespace) -> None:
@@ -191,6 +202,8 @@ def backend_options(args: argparse.Namespace, cls: type[Backend]) -> dict:
                             value]
         else:
             options[key] = value
+    if getattr(args, "no_feedforward", False) and "feedforward" in cls.options:
+        options["feedforward"] = False      # a backend without one has none to turn off
     unknown = [k for k in options if k not in cls.options]
     if unknown:
         raise BackendError(f"backend {cls.name!r} has no option {unknown[0]!r}",

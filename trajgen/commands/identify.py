@@ -38,10 +38,6 @@ from trajgen.identify import (DEFAULT_FRACTION, DEFAULT_HOLD_S, DEFAULT_LEVELS, 
 from trajgen.robot import Robot, load_robot, render_robot, write_robot_text
 from trajgen.stream import Interrupted, StopSignals
 
-NAME = "identify"
-HELP = ("measure each joint's servo stiffness, lag and the limits the arm tracks, by test "
-        "motions; write a robot config with them")
-
 #: Faults of a test motion that are findings (the arm did not track): its series ends
 TRACKING_FAULTS = ("path tolerance", "goal tolerance", REFUSED)
 #: The robot config keys -o writes

@@ -2,7 +2,8 @@
 
 One JSON command per line comes in (stdin, a Unix socket with ``--socket PATH``, or TCP on
 localhost with ``--listen 127.0.0.1:PORT``), one JSON line answers each (see the README's
-"Live motion" and DESIGN.md): ``move_to``, ``replace``, ``append``, ``follow``, ``stop``,
+"Live motion", docs/live.md and DESIGN.md): ``move_to``, ``replace``, ``append``,
+``follow``, ``jog``, ``stop``,
 ``wait`` (the lockstep clock advances only by it; realtime: it waits for the ticks),
 ``state``, ``quit`` (end of input is quit).  A bad line (malformed JSON, an unknown command
 or key, a wrong joint count, a non-finite number, an unknown joint name, a change that
@@ -42,8 +43,10 @@ from pathlib import Path
 import numpy as np
 
 from trajgen.backends import get_backend
-from trajgen.commands.arguments import (add_backend_arguments, backend_options,
+from trajgen.commands.arguments import (add_backend_arguments, add_feedforward_argument,
+                                        backend_options,
                                         check_backend_numbers, named_by_flag)
+from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
 from trajgen.errors import BackendError, InputError, TrajgenError
@@ -51,18 +54,18 @@ from trajgen.log import TickLog, live_log_paths
 from trajgen.robot import load_robot
 from trajgen.stream import Interrupted, StopSignals
 
-NAME = "live"
-HELP = "stream a live session: JSON-line commands change the motion while it runs"
 
 #: the hosts --listen accepts: this machine only
 LOCAL_HOSTS = ("127.0.0.1", "localhost")
 #: commands and the keys each takes besides "cmd"
-COMMANDS = {"move_to": ("positions", "duration"), "replace": ("keyframes",),
-            "append": ("keyframes",), "follow": ("positions", "stamp"), "stop": (),
+COMMANDS = {"move_to": ("positions", "duration", "velocities", "accelerations", "sync"),
+            "replace": ("keyframes", "sync"), "append": ("keyframes",),
+            "follow": ("positions", "stamp", "follow_delay_s"),
+            "jog": ("velocities", "sync"), "stop": (),
             "wait": ("ticks",), "state": (), "quit": ()}
 #: the key each command cannot do without
 REQUIRED = {"move_to": "positions", "replace": "keyframes", "append": "keyframes",
-            "follow": "positions", "wait": "ticks"}
+            "follow": "positions", "jog": "velocities", "wait": "ticks"}
 #: the longest line a client may send (bytes)
 MAX_LINE = 1 << 20
 #: a client with more unread reply bytes than this is dropped
@@ -84,6 +87,8 @@ POLL_S = 0.05
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", type=Path, help="robot config (TOML)")
     add_backend_arguments(parser)
+    emulated.add_arguments(parser)
+    add_feedforward_argument(parser)
     parser.add_argument("--lookahead", type=float, metavar="S",
                         help="s from a change's arrival to its switch tick, in [0, 10] "
                              "(default: trajgen.live.DEFAULT_LOOKAHEAD_S)")
@@ -256,16 +261,22 @@ class Session:
                 "delayed": bool(sw.delayed), "note": sw.note, "duration": _number(sw.duration)}
 
     def _move_to(self, r):
-        return self._switch("move_to", self.arm.move_to(r["positions"], r.get("duration")))
+        return self._switch("move_to", self.arm.move_to(
+            r["positions"], r.get("duration"), velocities=r.get("velocities"),
+            accelerations=r.get("accelerations"), sync=r.get("sync")))
 
     def _replace(self, r):
-        return self._switch("replace", self.arm.replace(r["keyframes"]))
+        return self._switch("replace", self.arm.replace(r["keyframes"], sync=r.get("sync")))
+
+    def _jog(self, r):
+        return self._switch("jog", self.arm.jog(r["velocities"], sync=r.get("sync")))
 
     def _append(self, r):
         return self._switch("append", self.arm.append(r["keyframes"]))
 
     def _follow(self, r):
-        return self._switch("follow", self.arm.follow(r["positions"], r.get("stamp")))
+        return self._switch("follow", self.arm.follow(r["positions"], r.get("stamp"),
+                                                      follow_delay_s=r.get("follow_delay_s")))
 
     def _stop(self, r):
         return self._switch("stop", self.arm.stop())
@@ -587,8 +598,9 @@ def run(args: argparse.Namespace) -> int:
     # Signals abort the backend's open (nothing moves yet); from the first tick on they
     # only set a flag the session loop checks, so the arm is braked and the log kept.
     with StopSignals() as signals:
+        made: dict = {}
         try:
-            return _live(args, signals)
+            return _live(args, signals, made)
         except Interrupted as exc:
             # the summary of a session that never streamed: every key of run --json's
             _deliver(Replies(sys.stdout.fileno()), {
@@ -599,12 +611,15 @@ def run(args: argparse.Namespace) -> int:
                 "signal": signal.Signals(exc.signum).name, "files": {},
                 "events": _no_events()})
             return 128 + exc.signum
+        finally:
+            emulated.stop(made)          # --emulate: its emulator ends with the session
 
 
-def _live(args: argparse.Namespace, signals: StopSignals) -> int:
+def _live(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     from trajgen.live import check_lookahead
 
     # every flag and file first: bad input opens no port and touches no servo
+    emulated.check_arguments(args)
     check_backend_numbers(args)
     if args.lookahead is not None:
         check_lookahead(args.lookahead, key="--lookahead")
@@ -629,6 +644,7 @@ def _live(args: argparse.Namespace, signals: StopSignals) -> int:
 
         check_plot_path(outputs["--plot"], "--plot")
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
+    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
     try:
         backend = cls(robot, rate_hz=rate, clock=args.clock, stop_policy=args.stop_policy,
                       **options)
@@ -671,6 +687,8 @@ def _session(args, signals, robot, backend, server, outputs, options) -> int:
                  f"127.0.0.1:{server.getsockname()[1]}" if server is not None else "stdin")
         _announce(f"live on {args.backend} ({backend.clock}, {backend.rate_hz:g} Hz), "
                   f"{len(robot.joint_names)} joints {list(robot.joint_names)}, reading {where}")
+        if backend.feedforward is None and backend.feedforward_note and not args.no_feedforward:
+            _announce(backend.feedforward_note)
         if server is None:
             client = Channel(sys.stdin.fileno(), sys.stdout.fileno(), "stdin")
             if _serve(session, client) == "drop":
@@ -712,7 +730,8 @@ def _session(args, signals, robot, backend, server, outputs, options) -> int:
             result.add_fault(f"the video {outputs['--video']} was not written")
     summary = {"event": "summary", **result.summary(), "ok": result.stopped == "done",
                "files": files, "events": events_summary(events),
-               "planning": streamer.trajectory.planning_summary()}
+               "planning": streamer.trajectory.planning_summary(),
+               "scheduling": streamer.scheduling.to_dict()}
     if backend.counters is not None:
         summary["bus"] = dict(backend.counters)
         summary["buses"] = {name: dict(c) for name, c in backend.bus_counters.items()}

@@ -26,32 +26,40 @@ from pathlib import Path
 import numpy as np
 
 from trajgen.backends import Backend, get_backend
+from trajgen.bounds import tick_count
 from trajgen.bridges.rerun import check_rerun_output
 from trajgen.bridges.ros2 import bag_files, bag_inside, check_bag_folder
-from trajgen.commands.arguments import (add_backend_arguments, add_motion_arguments,
+from trajgen.commands.arguments import (add_backend_arguments, add_feedforward_argument,
+                                        add_motion_arguments,
                                         add_policy_arguments, backend_options,
                                         check_backend_numbers,
                                         motion_from_args, named_by_flag, policy_from_args)
+from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs, modification_time, written_since
 from trajgen.commands.run_display import Progress, print_summary
+from trajgen.commands.work import LARGE_LOG_BYTES, Work, announce, size_text
 from trajgen.errors import BackendError, InputError, TrajgenError
+from trajgen.feedforward import FeedforwardRefused, check_feedforward
 from trajgen.gate import Gated, check_bounds, pass_gate
 from trajgen.log import TickLog
 from trajgen.robot import Robot
 from trajgen.stream import Interrupted, StopSignals, StreamResult, Streamer
 
-NAME = "run"
-HELP = "stream a checked motion to a backend (default: the simulated arm), report tracking"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_motion_arguments(parser)
     add_policy_arguments(parser, overshoot=True)
     add_backend_arguments(parser)
+    emulated.add_arguments(parser)
+    add_feedforward_argument(parser)
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--log", type=Path, metavar="PATH",
                         help="tick log, .csv or .npz (default: out/<motion>-run.csv)")
+    parser.add_argument("--log-every", type=int, default=1, metavar="N",
+                        help="the log keeps the first tick and every N-th after it (default: "
+                             "1, every tick; the summary and the plot still use every tick)")
     parser.add_argument("--plot", type=Path, metavar="PATH",
                         help="plot of the run (default: out/<motion>-run.png)")
     parser.add_argument("--no-plot", action="store_true", help="do not write a plot")
@@ -117,6 +125,9 @@ def _validate_numbers(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.start_tolerance) and args.start_tolerance >= 0):
         raise InputError("the start tolerance must be a finite number of rad >= 0",
                          key="--start-tolerance", value=args.start_tolerance)
+    if args.log_every < 1:
+        raise InputError("out of range", key="--log-every", value=args.log_every,
+                         expected="a whole number of ticks >= 1")
 
 
 def _warn_above_bus_budget(backend: Backend, rate: float) -> float | None:
@@ -136,21 +147,33 @@ def _warn_above_bus_budget(backend: Backend, rate: float) -> float | None:
     return limit
 
 
-def _announce(message: str) -> None:
-    print(f"trajgen: {message}", file=sys.stderr)
+def _announce_large_log(gated: Gated, robot: Robot, rate: float, log: Path,
+                        every: int) -> None:
+    """Say, before anything moves, how big the log will be when that is more than
+    :data:`~trajgen.commands.work.LARGE_LOG_BYTES` (the motion's ticks and the goal's
+    settle; a move-to-start adds some), and how to keep it smaller."""
+    ticks = tick_count(float(gated.trajectory.duration), rate) + int(
+        math.ceil(robot.goal_time * rate))
+    size = TickLog.estimated_bytes(ticks, len(robot.joint_names), rate, log, every)
+    if size > LARGE_LOG_BYTES:
+        whole = TickLog.estimated_bytes(ticks, len(robot.joint_names), rate, log)
+        kept = f", 1 in {every} kept" if every > 1 else ""
+        announce(f"the log {log} will be about {size_text(size)} ({ticks:,} ticks{kept}); "
+                 f"--log-every {math.ceil(whole / LARGE_LOG_BYTES)} keeps it under "
+                 f"{size_text(LARGE_LOG_BYTES)}")
 
 
 def _report_changes(gated: Gated) -> None:
     if gated.retiming is not None and gated.retiming.stretch.max() > 1.0:
         r = gated.retiming
-        _announce(f"retimed {int((r.stretch > 1.0).sum())} of {r.stretch.size} segment(s): "
-                  f"{r.old_times[-1] - r.old_times[0]:.3f} s -> "
-                  f"{r.new_times[-1] - r.new_times[0]:.3f} s (trajgen check --retime shows "
-                  "them)")
+        announce(f"retimed {int((r.stretch > 1.0).sum())} of {r.stretch.size} segment(s): "
+                 f"{r.old_times[-1] - r.old_times[0]:.3f} s -> "
+                 f"{r.new_times[-1] - r.new_times[0]:.3f} s (trajgen check --retime shows "
+                 "them)")
     if gated.changes:
         joints = sorted({c.joint_name or str(c.joint) for c in gated.changes})
-        _announce(f"repaired {len(gated.changes)} keyframe tangent(s) of {', '.join(joints)} "
-                  "(trajgen check --repair shows them)")
+        announce(f"repaired {len(gated.changes)} keyframe tangent(s) of {', '.join(joints)} "
+                 "(trajgen check --repair shows them)")
     if gated.overshoot and gated.refusal is None:
         print(f"trajgen: warning: running with {gated.overshoot} keyframe-bracket "
               "overshoot(s) (--allow-overshoot)", file=sys.stderr)
@@ -161,6 +184,16 @@ def _nothing_sent(robot: Robot | None) -> dict[str, float]:
     return {name: 0.0 for name in (robot.joint_names if robot is not None else ())}
 
 
+def _planned_tool(motion, trajectory) -> dict | None:
+    """The summary's ``tool`` section of a tool-space motion that streamed nothing (its
+    plan's figures only), or None for a joint-space one."""
+    if motion is None or motion.tool is None:
+        return None
+    from trajgen.tool_tracking import planned_summary
+
+    return planned_summary(motion.tool, trajectory)
+
+
 def _refused(gated: Gated, robot: Robot) -> dict:
     """The ``--json`` object of a run the gate refused: nothing was sent."""
     return {"ok": False, "ticks": 0, "late": 0, "skipped": 0,
@@ -168,7 +201,8 @@ def _refused(gated: Gated, robot: Robot) -> dict:
             "tracking": {name: {"rms": None, "max": None} for name in robot.joint_names},
             "margin": {name: {"path": None, "goal": None} for name in robot.joint_names},
             "jerk": _nothing_sent(robot), "acceleration_jump": _nothing_sent(robot),
-            "tolerance": None, "log": None, "files": {}, "stopped": "refused", "signal": None,
+            "tolerance": None, "tool": _planned_tool(gated.motion, gated.trajectory),
+            "log": None, "files": {}, "stopped": "refused", "signal": None,
             "fault": f"refusing to run: {gated.refusal}", "refusal": gated.refusal,
             "hints": list(gated.hints), "violations": gated.report.to_dict()["violations"]}
 
@@ -242,7 +276,8 @@ def write_rerun(path: Path | None, result: StreamResult, gated: Gated, backend, 
 
 def _tool_plot(gated: Gated, result: StreamResult, plot: Path, title: str) -> Path:
     """A tool-space motion's run: its tool figure (intended, planned and measured tool
-    path, FK of the measured joints of the motion's ticks) beside the run's plot."""
+    path, FK of the measured joints of the motion's ticks, and the measured tool's
+    distance from the commanded one, checked on each tick) beside the run's plot."""
     from trajgen.log import MOTION
     from trajgen.plot_tool import plot_tool
 
@@ -275,7 +310,7 @@ def _interrupted(args: argparse.Namespace, robot: Robot | None, backend: Backend
             "margin": {n: {"path": None, "goal": None}
                        for n in (robot.joint_names if robot is not None else ())},
             "jerk": _nothing_sent(robot), "acceleration_jump": _nothing_sent(robot),
-            "tolerance": None,
+            "tolerance": None, "tool": None,
             "log": None, "files": {}, "stopped": "signal" if fault is None else "fault",
             "fault": fault, "signal": name, "exit_code": code}))
     print(f"trajgen: interrupted by {name}", file=sys.stderr)
@@ -293,9 +328,12 @@ def run(args: argparse.Namespace) -> int:
             return _run(args, signals, made)
         except Interrupted as exc:
             return _interrupted(args, made.get("robot"), made.get("backend"), exc.signum)
+        finally:
+            emulated.stop(made)          # --emulate: its emulator ends with the run
 
 
 def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
+    emulated.check_arguments(args)
     _validate_numbers(args)
     policy = policy_from_args(args)
     # Everything that can be bad input is settled before the check and before opening.
@@ -319,6 +357,7 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                        tool=motion.tool is not None)
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
     check_bounds(motion, rate_hz=rate)        # its duration and ticks at this rate
+    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
     try:
         backend = cls(robot, rate_hz=rate, clock=args.clock, stop_policy=args.stop_policy,
                       **options)
@@ -335,7 +374,19 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
         print(f"trajgen: {args.motion}: refusing to run: {gated.refusal}", file=sys.stderr)
         return 1
     _report_changes(gated)
+    if backend.feedforward is not None:
+        # a torque or a setpoint beyond the servo's: refused before the backend opens
+        try:
+            check_feedforward(backend.feedforward, gated.trajectory, rate)
+        except FeedforwardRefused as exc:
+            raise exc.located(args.motion) from None
     interactive = not args.quiet and sys.stderr.isatty()
+    _announce_large_log(gated, robot, rate, outputs["log"], args.log_every)
+    log_work = Work(f"writing the log {outputs['log']}", interactive, unit="rows")
+    video_work = Work(f"rendering the video {outputs.get('video')}", interactive,
+                      unit="frames")
+    if "video" in outputs:
+        backend.video_progress = video_work
     video_before = modification_time(outputs.get("video"))
     start_ns = time.time_ns()            # the run's clock, for the bag's stamps
 
@@ -343,24 +394,41 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     closing = None
     paths = None
     try:
-        with backend, Progress(rate, interactive) as progress:
+        with video_work, log_work, backend, Progress(rate, interactive) as progress:
+            def log_progress(done: int, total: int) -> None:
+                progress.close()         # the streaming bar ends where the log begins
+                log_work(done, total)
+
+            if (backend.feedforward is None and backend.feedforward_note
+                    and not args.no_feedforward):
+                announce(backend.feedforward_note)      # opened: the run goes ahead
             if backend.bus_limit_hz != budget:
                 # open() settled the read (Fast Sync Read needs every servo's firmware)
                 _warn_above_bus_budget(backend, rate)
             streamer = Streamer(backend, robot, move_to_start=not args.no_move_to_start,
                                 start_tolerance=args.start_tolerance,
-                                max_gap_s=args.max_gap, announce=_announce,
+                                max_gap_s=args.max_gap, announce=announce,
                                 path_tolerance=args.path_tolerance,
                                 goal_tolerance=args.goal_tolerance, goal_time=args.goal_time,
-                                progress=progress if interactive else None)
-            result = streamer.run(gated.trajectory, gated.report, log_path=outputs["log"])
+                                progress=progress if interactive else None,
+                                log_every=args.log_every, log_progress=log_progress)
+            tool = None
+            if motion.tool is not None:      # the tool checked where it is, every tick
+                from trajgen.tool_tracking import ToolTracking
+
+                tool = ToolTracking(motion.tool, gated.trajectory, rate)
+            try:
+                result = streamer.run(gated.trajectory, gated.report,
+                                      log_path=outputs["log"], tool=tool)
+            except FeedforwardRefused as exc:      # a move-to-start the servo cannot serve
+                raise exc.located(args.motion) from None
             signals.abort = False        # from here a signal is noted, the stop not cut
             progress.finish(result.log.n)
             if "plot" in outputs and result.log.n:
                 try:
                     paths = _tool_paths(backend, robot, result)
                 except BackendError as exc:
-                    _announce(f"no tool-tip path in the plot: {exc}")
+                    announce(f"no tool-tip path in the plot: {exc}")
                     paths = exc.problem          # the plot's tool panel says why
     except (BackendError, OSError) as exc:
         if result is None:               # the backend could not open: nothing moved
@@ -378,25 +446,36 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                  f"{result.stopped}")
         mts = result.move_to_start
         try:
-            files["plot"] = str(plot_run(result.log, outputs["plot"], tool_paths=paths,
-                                         move_to_start_s=None if mts is None
-                                         else mts.duration + mts.settle_ticks / rate,
-                                         title=title))
+            with Work(f"writing the plot {outputs['plot']}", interactive) as work:
+                work.start()
+                files["plot"] = str(plot_run(result.log, outputs["plot"], tool_paths=paths,
+                                             move_to_start_s=None if mts is None
+                                             else mts.duration + mts.settle_ticks / rate,
+                                             title=title))
             if motion.tool is not None:
-                files["tool_plot"] = str(_tool_plot(gated, result, outputs["plot"], title))
+                with Work(f"writing the tool figure {tool_plot_path(outputs['plot'])}",
+                          interactive) as work:
+                    work.start()
+                    files["tool_plot"] = str(_tool_plot(gated, result, outputs["plot"],
+                                                        title))
         except OSError as exc:
             result.add_fault(f"writing the plot {outputs['plot']} failed: "
                              f"{exc.strerror or exc}")
     if "bag" in outputs:
         try:
-            files["bag"] = str(write_run_bag(outputs["bag"], result, gated.trajectory,
-                                             start_ns))
+            with Work(f"writing the bag {outputs['bag']}", interactive) as work:
+                work.start()
+                files["bag"] = str(write_run_bag(outputs["bag"], result, gated.trajectory,
+                                                 start_ns))
         except (OSError, TrajgenError) as exc:
             result.add_fault(f"writing the bag {outputs['bag']} failed: {exc}")
     if "rerun" in outputs:
         try:
-            written = write_rerun(outputs["rerun"], result, gated, backend, robot, paths,
-                                  mjcf)
+            with Work("writing the Rerun recording" + (f" {outputs['rerun']}" if outputs[
+                    "rerun"] is not None else " to the viewer"), interactive) as work:
+                work.start()
+                written = write_rerun(outputs["rerun"], result, gated, backend, robot,
+                                      paths, mjcf)
             files["rerun"] = str(written) if written is not None else "viewer"
         except (OSError, TrajgenError, RuntimeError) as exc:
             result.add_fault(f"writing the Rerun recording failed: {exc}")

@@ -41,6 +41,7 @@ import numpy as np
 from trajgen.backends import get_backend
 from trajgen.bounds import check_rate
 from trajgen.commands.arguments import backend_options, named_by_flag
+from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
 from trajgen.errors import BackendError, InputError, TrajgenError
@@ -51,8 +52,6 @@ from trajgen.stream import Interrupted, StopSignals
 from trajgen.teach import (FIT_KINDS, Recording, ScriptedKeys, TerminalKeys, fit_keyframes,
                            load_keys, record, write_taught)
 
-NAME = "teach"
-HELP = "move the arm by hand and capture keyframes (or --auto) into a checked motion file"
 #: plain output: one line of positions per this many seconds of teaching
 PLAIN_EVERY_S = 0.5
 
@@ -61,8 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", type=Path, metavar="ROBOT", help="robot config (TOML)")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="MOTION.toml",
                         help="the motion file to write")
-    parser.add_argument("--backend", default="dynamixel",
+    parser.add_argument("--backend", default=None,
                         help="a backend that can release torque (default dynamixel)")
+    emulated.add_arguments(parser)
     parser.add_argument("--joints", metavar="A,B,...",
                         help="the joints to teach (default all); the others hold")
     parser.add_argument("--keys", type=Path, metavar="FILE",
@@ -215,6 +215,8 @@ def run(args: argparse.Namespace) -> int:
             return _teach(args, signals, made)
         except Interrupted:
             return _interrupted(args, signals, made.get("backend"))
+        finally:
+            emulated.stop(made)          # --emulate: its emulator ends with teaching
 
 
 def _interrupted(args: argparse.Namespace, signals: StopSignals, backend) -> int:
@@ -235,6 +237,7 @@ def _interrupted(args: argparse.Namespace, signals: StopSignals, backend) -> int
 
 
 def _teach(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
+    emulated.check_arguments(args, backend_default="dynamixel")
     robot = load_robot(args.robot)
     taught, rate = _validate(args, robot)
     presses = load_keys(args.keys, rate) if args.keys is not None else None
@@ -255,6 +258,7 @@ def _teach(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     if str(options.get("read_every", "1")).strip() != "1":
         raise InputError("teach reads every tick", key="--option read_every",
                          value=options["read_every"], expected="1 (the default)")
+    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
     try:
         backend = cls(robot, rate_hz=rate, clock=args.clock, **options)
     except TrajgenError as exc:

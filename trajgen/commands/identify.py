@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from trajgen.backends import get_backend
+from trajgen.commands import emulated
 from trajgen.commands.arguments import (add_backend_arguments, backend_options,
                                         check_backend_numbers, named_by_flag)
 from trajgen.commands.inputs import command_inputs
@@ -48,6 +49,7 @@ WRITTEN_KEYS = ("stiffness", "max_velocity", "max_acceleration", "path_tolerance
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", type=Path, help="robot config (TOML)")
     add_backend_arguments(parser)
+    emulated.add_arguments(parser)
     parser.add_argument("--pose", metavar="Q1,Q2,...",
                         help="the pose the test motions are about, rad in joint order "
                              "(default: the MJCF's initial keyframe)")
@@ -105,7 +107,7 @@ def _joints(robot: Robot, text: str | None) -> list[int] | None:
 def _confirm(args: argparse.Namespace, robot: Robot, amplitude: np.ndarray) -> None:
     """A bus backend moves the arm only once confirmed (or ``--yes``); bad input when
     there is no terminal to ask at."""
-    if args.backend == "mujoco" or args.yes:
+    if args.backend == "mujoco" or args.yes or getattr(args, "emulate", False):
         return
     where = ", ".join(args.port) if args.port else (robot.bus.port or "the robot's bus")
     if not sys.stdin.isatty():
@@ -215,9 +217,12 @@ def run(args: argparse.Namespace) -> int:
         except Interrupted as exc:
             return _report(args, made.get("robot"), None, code=128 + exc.signum,
                            signum=exc.signum)
+        finally:
+            emulated.stop(made)          # --emulate: its emulator ends with identify
 
 
 def _run(args: argparse.Namespace, stop: StopSignals, made: dict) -> int:
+    emulated.check_arguments(args)
     check_backend_numbers(args)
     try:
         cls = get_backend(args.backend)
@@ -242,6 +247,7 @@ def _run(args: argparse.Namespace, stop: StopSignals, made: dict) -> int:
         pose = check_pose(robot, np.array(pose))
     _confirm(args, robot, amplitudes(robot, envelope.fraction))
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
+    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
     try:
         backend = cls(robot, rate_hz=rate, clock=args.clock, stop_policy=args.stop_policy,
                       **options)

@@ -351,3 +351,15 @@ def test_a_level_beyond_the_path_tolerance_ends_the_series_and_lowers_the_limits
     # 2 x its worst error at that level does not fit the tolerance: the one it needs
     assert rec["path_tolerance"] >= 2 * waist.levels[0]["max_error"]
     assert waist.stiffness == pytest.approx(21.1, rel=0.05)
+
+
+def test_identify_with_emulate_starts_the_robots_emulator_and_finds_no_spring():
+    # --emulate, as run and live take it: the robot's emulated chain as a child (its
+    # first-order physics), the Dynamixel backend, no confirmation asked of an emulator
+    out = _trajgen("identify", WX, "--emulate", "--clock", "lockstep", "--joints", "shoulder",
+                   "--levels", "0.25", "--hold", "1", "--json")
+    assert out.returncode == 0, out.stderr
+    body = json.loads(out.stdout)
+    assert body["backend"] == "dynamixel"
+    shoulder = body["joints"]["shoulder"]
+    assert shoulder["stiffness"] is None and "no sag" in shoulder["note"]

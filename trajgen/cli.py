@@ -39,6 +39,9 @@ COMMANDS = [
      "1; NAME PATH per bus for several buses)"),
     ("teach", "trajgen.commands.teach",
      "move the arm by hand and capture keyframes (or --auto) into a checked motion file"),
+    ("identify", "trajgen.commands.identify",
+     "measure each joint's servo stiffness, lag and the limits the arm tracks, by test "
+     "motions; write a robot config with them"),
     ("edit", "trajgen.commands.edit",
      "edit a motion's keyframe curves in the browser, checked as you drag"),
     ("scan", "trajgen.commands.scan", "list the servos on a Dynamixel bus: ids, models, firmware"),

@@ -405,7 +405,7 @@ def test_fuzzed_emulator_arguments_serve_or_are_one_line_exit_2(option, data):
             f"{option}={value}"]
     with pytest.MonkeyPatch.context() as mp, warnings.catch_warnings():
         warnings.simplefilter("error")
-        mp.setattr(emulator_main, "serve", lambda chain: 0)
+        mp.setattr(emulator_main, "serve", lambda chain, links=None: 0)
         err = io.StringIO()
         mp.setattr(sys, "stderr", err)
         try:

@@ -73,7 +73,7 @@ def _line(arm: str, tmp_path: Path) -> tuple[Path, np.ndarray, np.ndarray]:
     return _motion_file(tmp_path, arm, frames, kind="linear", name=f"{arm}_line.toml"), a, b
 
 
-CIRCLE_R, CIRCLE_KEYS, CIRCLE_T = 0.06, 24, 0.3
+CIRCLE_R, CIRCLE_KEYS, CIRCLE_T = 0.06, 24, 0.33
 
 
 def _circle(arm: str, tmp_path: Path) -> tuple[Path, np.ndarray]:

@@ -79,14 +79,16 @@ def add_arguments(parser: argparse.ArgumentParser, *, defaults: dict | None = No
     ``lockstep_dt`` (see :data:`DEFAULTS`), for a caller that supplies its own."""
     said = {**DEFAULTS, **(defaults or {})}
     parser.add_argument("--physics", choices=PHYSICS, default="first-order",
-                        help="shaft model: profile-following first order, or the MuJoCo arm")
+                        help="shaft model: profile-following first order, or the MuJoCo arm "
+                        "(default first-order)")
     parser.add_argument("--mjcf", metavar="PATH", help="MJCF for --physics mujoco "
                         f"({said['mjcf']})")
     parser.add_argument("--baud", type=int, help=f"bus baud rate ({said['baud']})")
     parser.add_argument("--wire-timing", action="store_true",
                         help="delay replies by their bytes' time at the baud plus Return Delay Time")
     parser.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                        help="shaft time: wall clock, or one --lockstep-dt per goal write")
+                        help="shaft time: wall clock, or one --lockstep-dt per goal write "
+                        "(default realtime)")
     parser.add_argument("--lockstep-dt", type=float, default=None, metavar="S",
                         help="physics seconds per goal write in lockstep "
                         f"({said['lockstep_dt']})")
@@ -95,7 +97,7 @@ def add_arguments(parser: argparse.ArgumentParser, *, defaults: dict | None = No
     parser.add_argument("--poll", choices=("select", "spin"), default="select",
                         help="wait for instructions and wire time by sleeping, or by "
                         "busy-polling (answers within microseconds, as a servo does, but "
-                        "takes a whole CPU: for loop-rate measurements)")
+                        "takes a whole CPU: for loop-rate measurements; default select)")
     parser.add_argument("--link", action="append", default=[], metavar="PATH|NAME=PATH",
                         help="keep a symlink at PATH to the pty while serving (NAME=PATH "
                         "per bus of a robot on several buses); removed at exit; a dangling "
@@ -103,13 +105,13 @@ def add_arguments(parser: argparse.ArgumentParser, *, defaults: dict | None = No
     faults = parser.add_argument_group(
         "fault injection", "@S: S seconds after the emulator starts serving (when it prints "
         "its pty path); without @S, at once")
-    faults.add_argument("--seed", type=int, default=0, help="seed of the random faults")
+    faults.add_argument("--seed", type=int, default=0, help="seed of the random faults (default 0)")
     faults.add_argument("--drop-rate", type=float, default=0.0, metavar="F",
-                        help="fraction of status replies lost")
+                        help="fraction of status replies lost (default 0)")
     faults.add_argument("--corrupt-rate", type=float, default=0.0, metavar="F",
-                        help="fraction of status replies with a bad CRC")
+                        help="fraction of status replies with a bad CRC (default 0)")
     faults.add_argument("--garbage-rate", type=float, default=0.0, metavar="F",
-                        help="fraction of replies preceded by 16 random bytes")
+                        help="fraction of replies preceded by 16 random bytes (default 0)")
     faults.add_argument("--silence", action="append", default=[], metavar="ID",
                         help="a servo that executes but never replies (repeatable; "
                         "NAME:ID on a robot with several buses)")

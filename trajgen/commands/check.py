@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "file that loads back to the same curve")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("--rows", type=int, default=50, metavar="N",
-                        help="rows of the text table (0: all)")
+                        help="rows of the text table (default 50; 0: all)")
 
 
 def _change_table(changes: list[TangentChange]) -> str:

@@ -40,8 +40,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("dataset", type=Path, metavar="DIR", help="LeRobot dataset folder (v3.0)")
     p.add_argument("--robot", type=Path, required=True, help="robot config (TOML)")
     p.add_argument("--columns", default="action", choices=lerobot.COLUMNS,
-                   help="which positions: the commanded action (default) or the "
-                        "observed state")
+                   help="which positions: the commanded action or the observed state "
+                        "(default action)")
     p.add_argument("--norm", default="range_m100_100", choices=lerobot.NORMS,
                    help="LeRobot's normalisation of the arm's joints (the gripper is "
                         "range_0_100; default range_m100_100)")

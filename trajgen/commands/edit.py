@@ -32,8 +32,8 @@ from trajgen.errors import ConfigError, InputError
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_motion_arguments(parser)
     parser.add_argument("--listen", metavar="127.0.0.1:PORT", default="127.0.0.1:0",
-                        help="where to serve the page (this machine only; port 0, the "
-                             "default, picks a free one)")
+                        help="where to serve the page, this machine only (default "
+                             "127.0.0.1:0: port 0 picks a free one)")
     parser.add_argument("--no-browser", action="store_true",
                         help="print the URL only, open no browser")
     parser.add_argument("--port", metavar="PATH",

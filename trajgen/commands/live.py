@@ -89,9 +89,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_backend_arguments(parser)
     emulated.add_arguments(parser)
     add_feedforward_argument(parser)
+    from trajgen.live import DEFAULT_LOOKAHEAD_S
+
     parser.add_argument("--lookahead", type=float, metavar="S",
                         help="s from a change's arrival to its switch tick, in [0, 10] "
-                             "(default: trajgen.live.DEFAULT_LOOKAHEAD_S)")
+                             f"(default {DEFAULT_LOOKAHEAD_S:g})")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--socket", type=Path, metavar="PATH",
                        help="serve a Unix domain socket at PATH instead of stdin (a stale "

@@ -67,7 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="refuse to run when the arm is not at the first keyframe")
     parser.add_argument("--start-tolerance", type=float, default=0.1, metavar="RAD",
                         help="how far the measured pose may be from the first keyframe "
-                             "before a move-to-start is planned")
+                             "before a move-to-start is planned (default 0.1)")
     parser.add_argument("--quiet", action="store_true", help="no progress display")
     parser.add_argument("--bag", type=Path, metavar="OUT_DIR",
                         help="also write the run as a new ROS 2 bag folder (MCAP): "

@@ -35,7 +35,8 @@ def _section(parser: argparse.ArgumentParser, level: int) -> list[str]:
 
 
 def render() -> str:
-    """The page's text: `trajgen --help`, then each verb's --help (and its verbs')."""
+    """The page's text: `trajgen --help`, then each verb's --help (and its verbs'), then
+    each built-in backend's options."""
     os.environ["COLUMNS"] = WIDTH
     root = Path(__file__).resolve().parents[1]
     if str(root) not in sys.path:
@@ -51,7 +52,32 @@ def render() -> str:
              "```text", parser.format_help().rstrip(), "```", ""]
     for child in _subcommands(parser).values():
         lines += _section(child, 2)
+    lines += _backend_options()
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _cell(text: str) -> str:
+    text = text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    return text.replace("|", "\\|") or "-"
+
+
+def _backend_options() -> list[str]:
+    """A table per built-in backend of its ``--option`` keys, from the backend's own
+    ``options`` (what ``trajgen run --backend NAME --option help`` prints)."""
+    from trajgen.backends import get_backend
+    from trajgen.backends.base import option_rows
+
+    out = ["## Backend options", "",
+           "`--option KEY=VALUE` of `run`, `live` and `teach`, repeatable; `trajgen run "
+           "--backend NAME --option help` prints the same list.", ""]
+    for name in ("mujoco", "dynamixel"):
+        out += [f"### {name}", "", "| key=value | meaning | unit | default |",
+                "|---|---|---|---|"]
+        for key, spec in option_rows(get_backend(name).options):
+            out.append(f"| `{key}={spec.value}` | {_cell(spec.meaning)} | "
+                       f"{_cell(spec.unit)} | {_cell(spec.default)} |")
+        out.append("")
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

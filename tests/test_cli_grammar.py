@@ -14,7 +14,7 @@ from trajgen.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = ROOT / "configs" / "robots" / "wx250s.toml"
-MOTION = ROOT / "configs" / "motions" / "wave.toml"
+MOTION = ROOT / "configs" / "motions" / "wave_hello.toml"
 
 #: actions whose default is not a value the user chooses (a switch's False, --help)
 _NO_VALUE = (argparse._HelpAction, argparse._VersionAction, argparse._StoreTrueAction,
@@ -80,3 +80,77 @@ def test_the_walk_sees_every_verb():
     for name, _, _ in COMMANDS:
         assert any(p == f"trajgen {name}" or p.startswith(f"trajgen {name} ")
                    for p in progs), name
+
+
+# --- row 2: every backend option listed, from the backend's own table -----------------
+
+BACKENDS = ("mujoco", "dynamixel")
+#: constructor keywords every backend has (not --option keys) and the MuJoCo backend's
+#: settle_s, a library argument the command line does not pass
+_NOT_OPTIONS = {"robot", "rate_hz", "clock", "stop_policy", "settle_s"}
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_the_option_table_is_the_constructors_keywords_with_their_defaults(name):
+    import inspect
+
+    from trajgen.backends import get_backend
+    from trajgen.backends.base import BackendOption
+
+    cls = get_backend(name)
+    params = {k: p for k, p in inspect.signature(cls.__init__).parameters.items()
+              if k != "self" and k not in _NOT_OPTIONS}
+    assert sorted(cls.options) == sorted(params)        # the same keys
+    for key, spec in cls.options.items():
+        assert isinstance(spec, BackendOption) and spec.meaning and spec.value, key
+        assert spec.default, key
+        default = params[key].default
+        if default is not None and not isinstance(default, bool):
+            assert spec.default == _shown(default), (key, spec.default, default)
+
+
+@pytest.mark.parametrize("verb", ["run", "live", "teach"])
+@pytest.mark.parametrize("name", BACKENDS)
+def test_option_help_lists_every_key_with_meaning_unit_and_default(verb, name, tmp_path):
+    from trajgen.backends import get_backend
+
+    log = tmp_path / "never.csv"
+    code, out, err = run_cli(verb, "--backend", name, "--log", log, "--option", "help")
+    assert (code, err) == (0, "")
+    text = " ".join(out.split())
+    assert out.splitlines()[0] == f"{name} backend: --option KEY=VALUE, repeatable"
+    for key, spec in get_backend(name).options.items():
+        assert f"{key}={spec.value}" in out
+        assert " ".join(spec.meaning.split()) in text
+        assert f"default: {' '.join(spec.default.split())}" in text
+        if spec.unit:
+            assert f"unit: {spec.unit}" in text
+    assert not log.exists()
+
+
+def test_option_help_with_a_motion_and_a_port_reads_and_opens_nothing(tmp_path):
+    port, log = tmp_path / "ttyNONE", tmp_path / "run.csv"
+    code, out, err = run_cli("run", MOTION, "--backend", "dynamixel", "--port", port,
+                             "--log", log, "--option", "help")
+    assert (code, err) == (0, "")
+    assert "latency_timer_ms=MS" in out and "return_delay_us=US" in out
+    assert not port.exists() and not log.exists()
+    assert not (ROOT / "out" / f"{MOTION.stem}-run.csv.partial").exists()
+
+
+def test_option_help_without_a_backend_lists_every_backend():
+    code, out, _ = run_cli("run", "--option", "help")
+    assert code == 0
+    assert "mujoco backend: --option" in out and "dynamixel backend: --option" in out
+
+
+def test_option_help_of_an_unknown_backend_is_bad_input():
+    code, out, err = run_cli("run", "--backend", "nope", "--option", "help")
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "unknown backend" in err and "Traceback" not in err
+
+
+def test_an_unknown_option_key_still_names_the_valid_ones(tmp_path):
+    code, _, err = run_cli("run", MOTION, "--option", "nope=1", "--log", tmp_path / "l.csv",
+                           "--no-plot")
+    assert code == 2 and err.count("\n") == 1 and "'video_title'" in err

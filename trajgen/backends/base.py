@@ -139,6 +139,24 @@ def float_option(name: str, value: object, lo: float, hi: float, *, unit: str = 
     return v
 
 
+class BackendOption(NamedTuple):
+    """One ``--option KEY=VALUE`` of a backend, as ``--option help`` and docs/cli.md list
+    it: ``value`` the form it takes (``N``, ``MS``, ``auto|on|off``), ``unit`` of a number
+    ("" for none), ``default`` as shown (a value, or where it comes from)."""
+
+    meaning: str
+    value: str
+    unit: str
+    default: str
+
+
+def option_rows(options: dict) -> list[tuple[str, BackendOption]]:
+    """(key, BackendOption) of a backend's ``options``, in its order; a plug-in's plain
+    one-line help (``{key: text}``) is a meaning with no form, unit or default stated."""
+    return [(key, spec if isinstance(spec, BackendOption) else
+             BackendOption(str(spec), "VALUE", "", "")) for key, spec in options.items()]
+
+
 def late(reason: str) -> CycleResult:
     return CycleResult(Status.LATE, reason)
 
@@ -183,8 +201,10 @@ class Backend(abc.ABC):
     name: ClassVar[str] = ""
     clocks: ClassVar[tuple[str, ...]] = ("realtime",)
     max_rate_hz: ClassVar[float] = 1000.0
-    #: option name -> one-line help, for the CLI's ``--option KEY=VALUE``
-    options: ClassVar[dict[str, str]] = {}
+    #: option name -> its :class:`BackendOption` (what the constructor's keyword of that
+    #: name takes), for the CLI's ``--option KEY=VALUE``; plain one-line help strings are
+    #: accepted from plug-ins
+    options: ClassVar[dict[str, BackendOption | str]] = {}
 
     def __init__(self, robot: Robot, *, rate_hz: float, clock: str | None = None,
                  stop_policy: str = "hold"):

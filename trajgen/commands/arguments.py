@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import textwrap
 from pathlib import Path
 
 from trajgen.backends import Backend
@@ -143,8 +144,50 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baud", action="append", metavar="BAUD|NAME=BAUD",
                         help="dynamixel: baud rate of every bus, or NAME=BAUD of one "
                         "(repeatable; default: the robot config's)")
-    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                        help="backend option, repeatable (see the backend's documentation)")
+    add_option_argument(parser)
+
+
+def add_option_argument(parser: argparse.ArgumentParser) -> None:
+    """``--option KEY=VALUE`` (repeatable); ``--option help`` lists the keys."""
+    parser.add_argument("--option", action=_OptionAction, default=[], metavar="KEY=VALUE",
+                        help="backend option, repeatable; --option help lists the keys of "
+                             "the --backend named before it (of every backend without one) "
+                             "and exits")
+
+
+def describe_options(cls: type[Backend]) -> str:
+    """What ``--option help`` prints for backend ``cls``: each key with the value it
+    takes, its meaning, unit and default, from the backend's own ``options`` table."""
+    from trajgen.backends.base import option_rows
+
+    lines = [f"{cls.name} backend: --option KEY=VALUE, repeatable"]
+    for key, spec in option_rows(cls.options):
+        said = [spec.meaning] + ([f"unit: {spec.unit}"] if spec.unit else []) + (
+            [f"default: {spec.default}"] if spec.default else [])
+        lines.append(textwrap.fill("; ".join(said), width=96, initial_indent="      ",
+                                   subsequent_indent="      ")
+                     .replace("      ", f"  {key}={spec.value}\n      ", 1))
+    return "\n".join(lines)
+
+
+class _OptionAction(argparse._AppendAction):
+    """--option KEY=VALUE, appended; ``help`` prints the backend's keys (the one --backend
+    named before it, else every backend's) and exits 0, before anything is read or
+    opened, as --help does."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if values.strip() != "help":
+            return super().__call__(parser, namespace, values, option_string)
+        from trajgen.backends import available_backends, get_backend
+
+        named = getattr(namespace, "backend", None)
+        try:
+            texts = [describe_options(get_backend(name))
+                     for name in ([named] if named else available_backends())]
+        except TrajgenError as exc:
+            parser.error(str(exc))
+        print("\n\n".join(texts))
+        parser.exit(0)
 
 
 def add_feedforward_argument(parser: argparse.ArgumentParser) -> None:

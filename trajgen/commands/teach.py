@@ -40,7 +40,7 @@ import numpy as np
 
 from trajgen.backends import get_backend
 from trajgen.bounds import check_rate
-from trajgen.commands.arguments import backend_options, named_by_flag
+from trajgen.commands.arguments import add_option_argument, backend_options, named_by_flag
 from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
@@ -86,8 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "per bus")
     parser.add_argument("--baud", action="append", metavar="BAUD|NAME=BAUD",
                         help="baud rate, or NAME=BAUD of one bus")
-    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                        help="backend option, repeatable")
+    add_option_argument(parser)
     # backend_options reads the flags run has and teach does not
     parser.set_defaults(mjcf=None, initial=None, video=None, view=False)
 

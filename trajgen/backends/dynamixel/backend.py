@@ -104,7 +104,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from trajgen.backends.base import OK, Backend, CycleResult, JointState, fault, late
+from trajgen.backends.base import (OK, Backend, BackendOption, CycleResult, JointState,
+                                   fault, late)
 from trajgen.backends.base import float_option as _float_option
 from trajgen.backends.base import int_option as _int_option
 from trajgen.backends.base import option_number as _number
@@ -290,23 +291,40 @@ class DynamixelBackend(Backend):
     #: A sanity ceiling only; the bus's own limit is :attr:`bus_limit_hz` (a warning).
     max_rate_hz = 10_000.0
     options = {
-        "port": "serial device, e.g. /dev/ttyUSB0, or NAME=PATH per bus (default: the "
-                "robot config's [bus] / [buses.NAME] port)",
-        "baud": "baud rate, or NAME=BAUD per bus (default: the robot config's)",
-        "read_every": "read Present Position every n-th tick (default 1)",
-        "health_every": "read Bus Watchdog every n-th tick, 0 = never (default 1)",
-        "fast_read": "auto | on | off (default auto: when every servo supports it)",
-        "retries": "extra reads within a tick for missing statuses (default 3)",
-        "latency_timer_ms": "USB latency timer the timeouts assume (default 16, the SDK's)",
-        "return_delay_us": "Return Delay Time for every servo, us (default 0)",
-        "profile_velocity": "Profile Velocity (112) units, 0 = follow the stream (default 0)",
-        "profile_acceleration": "Profile Acceleration (108) units (default 0)",
-        "watchdog_ms": "Bus Watchdog in ms (20 ms steps), 0 = off (default 100)",
-        "stall_ms": "a read slower than this is a fault (default: see the backend's doc)",
-        "poll": "select (sleep until bytes come; default) or spin (the SDK's busy poll)",
-        "feedforward": "on (default: when every joint has a stiffness and the robot "
-                       "config does not say feedforward = false) or off: offset each goal "
-                       "by the torque the plan needs / the joint's stiffness",
+        "port": BackendOption("serial device, e.g. /dev/ttyUSB0; NAME=PATH per bus of a "
+                              "robot on several buses", "PATH|NAME=PATH", "",
+                              "the robot config's [bus] / [buses.NAME] port"),
+        "baud": BackendOption("baud rate of every bus, or NAME=BAUD of one", "BAUD|NAME=BAUD",
+                              "bit/s", "the robot config's"),
+        "read_every": BackendOption("read Present Position every n-th tick", "N", "ticks",
+                                    str(DEFAULT_READ_EVERY)),
+        "health_every": BackendOption("read Bus Watchdog every n-th tick, 0 = never", "N",
+                                      "ticks", str(DEFAULT_HEALTH_EVERY)),
+        "fast_read": BackendOption("Fast Sync Read; auto: when every servo supports it",
+                                   "auto|on|off", "", DEFAULT_FAST_READ),
+        "retries": BackendOption("extra reads within a tick for missing statuses", "N", "",
+                                 "3"),
+        "latency_timer_ms": BackendOption("USB latency timer the timeouts assume (the "
+                                          "SDK's is 16)", "MS", "ms", "16"),
+        "return_delay_us": BackendOption("Return Delay Time written to every servo "
+                                         "(0..508, 2 us steps)", "US", "us", "0"),
+        "profile_velocity": BackendOption("Profile Velocity (112), 0 = follow the stream",
+                                          "N", "0.229 rev/min", "0"),
+        "profile_acceleration": BackendOption("Profile Acceleration (108), 0 = none", "N",
+                                              "214.577 rev/min^2", "0"),
+        "watchdog_ms": BackendOption("Bus Watchdog (20 ms steps, rounded up), 0 = off",
+                                     "MS", "ms", "100"),
+        "stall_ms": BackendOption("a read (with its retries) slower than this is a bus "
+                                  "stall, a fault", "MS", "ms",
+                                  "the largest of 3 periods, 20 ms and 1.5 x every "
+                                  "attempt's SDK timeout"),
+        "poll": BackendOption("select: sleep until status bytes come; spin: the SDK's busy "
+                              "poll (a CPU at 100 % while the wire is busy)", "select|spin",
+                              "", "select"),
+        "feedforward": BackendOption("offset each goal by the torque the plan needs / the "
+                                     "joint's stiffness", "on|off", "",
+                                     "on when every joint has a stiffness and the robot "
+                                     "config does not say feedforward = false"),
     }
 
     def __init__(self, robot: Robot, *, rate_hz: float, clock: str | None = None,

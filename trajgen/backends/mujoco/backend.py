@@ -56,7 +56,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from trajgen.backends.base import OK, Backend, CycleResult, JointState, fault, float_option
+from trajgen.backends.base import (OK, Backend, BackendOption, CycleResult, JointState, fault,
+                                   float_option)
 from trajgen.backends.mujoco.model import (has_display, import_mujoco, reset_to_keyframe,
                                            robot_model, tool_path)
 from trajgen.backends.mujoco.video import VideoRecorder, check_video_path
@@ -95,21 +96,27 @@ class MujocoBackend(Backend):
     realtime_scheduling = True
     max_rate_hz = 5000.0
     options = {
-        "mjcf": "MJCF path (default: the robot config's [model] mjcf)",
-        "initial": "start pose, comma-separated rad in joint order (default: the model's "
-                   "keyframe, [model] keyframe, else 'home', else its only one, else qpos0)",
-        "video": "record an offscreen .gif or .mp4 of the run (MUJOCO_GL=egl without a "
-                 "display; .mp4 needs pip install 'trajgen[video]')",
-        "video_title": "name burnt into the top of every video frame, with the time "
-                       "(default: the robot's name and the video file's)",
-        "view": "open the interactive viewer (needs a display)",
-        "feedforward": "on (default, unless the robot config says feedforward = false) "
-                       "or off: offset each setpoint by the torque the plan needs from the "
-                       "model's inverse dynamics",
-        "position_p_gain": "X-series Position P Gain register (factory "
-                           f"{DEFAULT_P_GAIN}); kp scales with it from the gain the MJCF "
-                           f"declares (<custom><numeric name=\"{P_GAIN_NUMERIC}\" "
-                           "data=\"800\"/>)",
+        "mjcf": BackendOption("MJCF model instead of the robot config's", "PATH", "",
+                              "the robot config's [model] mjcf"),
+        "initial": BackendOption("start pose, comma-separated, in joint order", "Q1,Q2,...",
+                                 "rad", "the model's keyframe: [model] keyframe, else "
+                                 "'home', else its only one, else qpos0"),
+        "video": BackendOption("record an offscreen .gif or .mp4 of the run (MUJOCO_GL=egl "
+                               "without a display; .mp4 needs pip install "
+                               "'trajgen[video]')", "OUT.gif|OUT.mp4", "", "none"),
+        "video_title": BackendOption("name burnt into the top of every video frame, with "
+                                     "the time", "TEXT", "",
+                                     "the robot's name and the video file's"),
+        "view": BackendOption("open the interactive viewer (needs a display; any value "
+                              "opens it, as --view does)", "on", "", "not opened"),
+        "feedforward": BackendOption("offset each setpoint by the torque the plan needs "
+                                     "from the model's inverse dynamics", "on|off", "",
+                                     "on, unless the robot config says feedforward = "
+                                     "false"),
+        "position_p_gain": BackendOption(
+            "X-series Position P Gain register: kp scales with it from the gain the MJCF "
+            f"declares (<custom><numeric name=\"{P_GAIN_NUMERIC}\" data=\"800\"/>)", "GAIN",
+            "", f"the MJCF's kp (the factory gain {DEFAULT_P_GAIN})"),
     }
 
     def __init__(self, robot: Robot, *, rate_hz: float, clock: str | None = None,

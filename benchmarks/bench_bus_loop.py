@@ -1,6 +1,6 @@
 """Loop rate of the Dynamixel backend on a 6-servo bus at 1 Mbps, against the wire limit.
 
-The emulated WidowX chain (``trajgen emulate --wire-timing --return-delay 0 --poll spin``)
+The emulated WidowX chain (``trajgen emulate --wire-timing --return-delay-us 0 --poll spin``)
 runs in its own process, so it does not share this process's interpreter lock, and busy-polls
 the pty: a servo's MCU answers within microseconds of the wire time, and the emulator's own
 OS wake-ups (~0.05 ms each, twice a cycle) are not something a host sees on a real bus
@@ -49,7 +49,7 @@ def realtime_priority() -> None:
 def start_emulator(baud: int, rt: bool, emulator_poll: str):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "trajgen", "emulate", "--robot", str(ROBOT),
-                             "--wire-timing", "--return-delay", "0", "--baud", str(baud),
+                             "--wire-timing", "--return-delay-us", "0", "--baud", str(baud),
                              "--poll", emulator_poll],
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True,
                             preexec_fn=realtime_priority if rt else None)

@@ -1,6 +1,6 @@
 """Loop rate of the Dynamixel backend on two buses against one: several buses, one clock.
 
-Two emulated WidowX chains (``trajgen emulate --wire-timing --return-delay 0 --poll
+Two emulated WidowX chains (``trajgen emulate --wire-timing --return-delay-us 0 --poll
 select``), each in its own process on its own pty, 6 servos at 1 Mbps: one is the
 single-bus robot's (the shipped wx250s config), both are a two-arm robot's (the same six
 joints twice, ``[buses.left]`` and ``[buses.right]``, the same ids on both).  Both

@@ -174,7 +174,7 @@ def test_a_port_whose_emulator_was_killed(sandbox, files):
     motion, robot, cwd = files
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "trajgen", "emulate", "--robot", robot,
-                             "--return-delay", "0"], cwd=ROOT, env=env,
+                             "--return-delay-us", "0"], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     path = proc.stdout.readline().strip()
     proc.kill()
@@ -298,7 +298,7 @@ def test_a_killed_emulator_during_the_stream_is_a_fault(files):
     motion.write_text(to_toml(motion_doc(duration=3.0)))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     emulator = subprocess.Popen([sys.executable, "-m", "trajgen", "emulate", "--robot", robot,
-                                 "--return-delay", "0"], cwd=ROOT, env=env,
+                                 "--return-delay-us", "0"], cwd=ROOT, env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         path = emulator.stdout.readline().strip()

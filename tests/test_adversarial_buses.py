@@ -48,7 +48,7 @@ def _trajgen(*argv, **kw):
 @contextlib.contextmanager
 def _emulating(robot, *args):
     """`trajgen emulate --robot ROBOT` in its own process: (process, {bus: pty path})."""
-    proc = _trajgen("emulate", "--robot", robot, "--return-delay", "0", *args)
+    proc = _trajgen("emulate", "--robot", robot, "--return-delay-us", "0", *args)
     try:
         n = len(load_robot(robot).buses)
         lines = [proc.stdout.readline().split() for _ in range(n)]

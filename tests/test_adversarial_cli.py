@@ -537,6 +537,17 @@ RUN_FLAGS = [
                                       "--option", "latency_timer_ms=inf"], ["latency_timer_ms"]),
     ("dynamixel-option-stall-nan", ["--backend", "dynamixel", "--port", "/dev/null",
                                     "--option", "stall_ms=nan"], ["stall_ms"]),
+    ("dynamixel-latency-flag-inf", ["--backend", "dynamixel", "--port", "/dev/null",
+                                    "--latency-timer-ms", "inf"], ["--latency-timer-ms"]),
+    ("dynamixel-latency-flag-256", ["--backend", "dynamixel", "--port", "/dev/null",
+                                    "--latency-timer-ms", "256"], ["--latency-timer-ms"]),
+    ("dynamixel-latency-flag-text", ["--backend", "dynamixel", "--port", "/dev/null",
+                                     "--latency-timer-ms", "x"], ["--latency-timer-ms"]),
+    ("dynamixel-latency-flag-and-option", ["--backend", "dynamixel", "--port", "/dev/null",
+                                           "--latency-timer-ms", "16", "--option",
+                                           "latency_timer_ms=16"], ["given twice"]),
+    ("latency-flag-on-mujoco", ["--latency-timer-ms", "16"], ["latency_timer_ms"]),
+    ("option-help-unknown-backend", ["--backend", "nope", "--option", "help"], ["backend"]),
 ]
 
 
@@ -573,6 +584,14 @@ EMULATE_FLAGS = [
     ("return-delay-negative", ["--return-delay", "-1"], ["--return-delay"]),
     ("return-delay-255", ["--return-delay", "255"], ["--return-delay"]),
     ("return-delay-huge", ["--return-delay", str(2 ** 63)], ["--return-delay"]),
+    ("return-delay-us-nan", ["--return-delay-us", "nan"], ["--return-delay-us"]),
+    ("return-delay-us-inf", ["--return-delay-us", "inf"], ["--return-delay-us"]),
+    ("return-delay-us-negative", ["--return-delay-us", "-1"], ["--return-delay-us"]),
+    ("return-delay-us-509", ["--return-delay-us", "509"], ["--return-delay-us"]),
+    ("return-delay-us-1e308", ["--return-delay-us", "1e308"], ["--return-delay-us"]),
+    ("return-delay-us-text", ["--return-delay-us", "fast"], ["--return-delay-us"]),
+    ("return-delay-both-spellings", ["--return-delay-us", "0", "--return-delay", "0"],
+     ["--return-delay"]),
     ("silence-unknown-id", ["--silence", "99"], ["--silence"]),
     ("silence-not-int", ["--silence", "x"], ["--silence"]),
     ("silence-empty", ["--silence", ""], ["--silence"]),
@@ -619,6 +638,37 @@ def test_emulate_flag(sandbox, tmp_path, name, extra, needles):
     answer = sandbox.cli(argv, cwd, timeout=EMULATE_TIMEOUT)    # accepted: serves till killed
     assert_bad_input(argv, answer, needles)
     assert not answer["stdout"], "the emulator printed a port for bad input"
+
+
+# the robot of live and teach: ROBOT, --robot CONFIG, or both naming the same file
+ROBOT_CHOICE = [
+    # (id, verb, robot argv (R: the robot, OTHER: another robot, MISSING), needles)
+    ("live-two-robots", "live", ["R", "--robot", "OTHER"], ["--robot", "two different"]),
+    ("live-no-robot", "live", [], ["ROBOT", "no robot config"]),
+    ("live-flag-missing", "live", ["--robot", "MISSING"], ["missing.toml"]),
+    ("live-flag-empty-value", "live", ["--robot", ""], ["--robot", "empty"]),
+    ("live-positional-empty", "live", [""], ["ROBOT", "empty"]),
+    ("teach-flag-blank", "teach", ["--robot", " "], ["--robot", "empty"]),
+    ("live-flag-twice", "live", ["R", "R", "--robot", "R"], ["unrecognized"]),
+    ("teach-two-robots", "teach", ["R", "--robot", "OTHER"], ["--robot", "two different"]),
+    ("teach-no-robot", "teach", [], ["ROBOT", "no robot config"]),
+    ("teach-flag-missing", "teach", ["--robot", "MISSING"], ["missing.toml"]),
+    ("teach-flag-directory", "teach", ["--robot", "DIR"], ["DIR"]),
+]
+
+
+@pytest.mark.parametrize("name, verb, robot_argv, needles", ROBOT_CHOICE,
+                         ids=[r[0] for r in ROBOT_CHOICE])
+def test_robot_of_live_and_teach(sandbox, tmp_path, name, verb, robot_argv, needles):
+    _, robot, cwd = _base(tmp_path)
+    other = _write(tmp_path / "other.toml", robot_doc())
+    (tmp_path / "DIR").mkdir()
+    subst = {"R": str(robot), "OTHER": str(other), "MISSING": str(tmp_path / "missing.toml"),
+             "DIR": str(tmp_path / "DIR")}
+    argv = [verb, *[subst.get(a, a) for a in robot_argv],
+            *(["-o", str(cwd / "taught.toml")] if verb == "teach" else
+              ["--json", "--clock", "lockstep"])]
+    _judge(sandbox, argv, cwd, needles, BAD)
 
 
 SCAN_FLAGS = [

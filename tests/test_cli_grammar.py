@@ -154,3 +154,204 @@ def test_an_unknown_option_key_still_names_the_valid_ones(tmp_path):
     code, _, err = run_cli("run", MOTION, "--option", "nope=1", "--log", tmp_path / "l.csv",
                            "--no-plot")
     assert code == 2 and err.count("\n") == 1 and "'video_title'" in err
+
+
+# --- row 3: the robot as --robot CONFIG beside live's and teach's ROBOT -----------------
+
+def _session(*args, lines="", timeout=120):
+    proc = subprocess.run([sys.executable, "-m", "trajgen", "live", *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT, input=lines,
+                          timeout=timeout)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+@pytest.mark.parametrize("robot_args", [["--robot", ROBOT], [ROBOT, "--robot", ROBOT]],
+                         ids=["flag", "both-the-same"])
+def test_live_takes_the_robot_as_a_flag(tmp_path, robot_args):
+    import json
+
+    log = tmp_path / "s.csv"
+    code, out, err = _session(*robot_args, "--clock", "lockstep", "--log", log,
+                              lines='{"cmd": "state"}\n')
+    assert code == 0, err
+    state, summary = (json.loads(line) for line in out.splitlines())
+    assert state["ok"] and state["cmd"] == "state" and len(state["commanded"]) == 6
+    assert summary["event"] == "summary" and summary["log"] == str(log)
+
+
+def test_live_names_its_log_after_the_robot_given_by_flag(tmp_path):
+    import shutil
+
+    robot = shutil.copy(ROBOT, tmp_path / "myarm.toml")
+    text = Path(robot).read_text()
+    # the copy's relative model path is made absolute: it loads from its new folder
+    mjcf = (ROOT / "configs" / "robots").resolve()
+    Path(robot).write_text(re.sub(r'mjcf = "([^"]+)"',
+                                  lambda m: f'mjcf = "{(mjcf / m.group(1)).resolve()}"', text))
+    proc = subprocess.run([sys.executable, "-m", "trajgen", "live", "--robot", robot,
+                           "--clock", "lockstep"], capture_output=True, text=True,
+                          cwd=tmp_path, input="", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "myarm-live.csv").exists()
+
+
+@pytest.mark.parametrize("verb", ["live", "teach"])
+def test_two_different_robots_are_bad_input(tmp_path, verb):
+    other = ROOT / "configs" / "robots" / "vx300s.toml"
+    written = tmp_path / "taught.toml"
+    extra = ["-o", written] if verb == "teach" else ["--log", written.with_suffix(".csv")]
+    code, out, err = run_cli(verb, ROBOT, "--robot", other, *extra)
+    assert code == 2 and out == ""
+    assert err == (f"trajgen: error: --robot = {str(other)!r}: two different robot configs; "
+                   f"expected ROBOT or --robot CONFIG, one robot (ROBOT is {ROBOT})\n")
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("verb", ["live", "teach"])
+def test_no_robot_at_all_is_bad_input(tmp_path, verb):
+    import json
+
+    extra = ["-o", tmp_path / "t.toml"] if verb == "teach" else ["--json"]
+    code, out, err = run_cli(verb, *extra)
+    assert code == 2
+    assert err.count("\n") == 1 and "no robot config given" in err
+    assert f"trajgen {verb} --robot CONFIG" in err
+    if verb == "live":                  # teach has no --json
+        assert json.loads(out)["exit_code"] == 2
+
+
+def test_teach_reads_the_robot_given_by_flag(tmp_path):
+    # the robot loads (its joints are known) and the next check refuses: nothing opened
+    code, _, err = run_cli("teach", "--robot", ROBOT, "-o", tmp_path / "t.toml", "--joints",
+                           "nosuch")
+    assert code == 2 and err.count("\n") == 1
+    assert "--joints" in err and "waist" in err
+    assert not (tmp_path / "t.toml").exists()
+
+
+# --- row 4: one spelling per unit: --return-delay-us, --latency-timer-ms ----------------
+
+RETURN_DELAY_DEPRECATED = ("trajgen: warning: --return-delay is deprecated and goes in the "
+                           "next release; use --return-delay-us {us} (the same delay in us)\n")
+LATENCY_DEPRECATED = ("trajgen: warning: --option latency_timer_ms is deprecated and goes in "
+                      "the next release; use --latency-timer-ms MS\n")
+
+
+def _return_delay_time(*flags):
+    """Return Delay Time (register 9, x 2 us) of servo 1 of `trajgen emulate --robot
+    wx250s *flags`, read through dynamixel-sdk; and the emulator's exit code and stderr."""
+    import signal
+
+    from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+
+    proc = subprocess.Popen([sys.executable, "-m", "trajgen", "emulate", "--robot", ROBOT,
+                             *flags], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        path = proc.stdout.readline().strip()
+        port = PortHandler(path)
+        assert port.openPort(), path
+        value, result, error = PacketHandler(2.0).read1ByteTxRx(port, 1, 9)
+        port.closePort()
+        assert (result, error) == (COMM_SUCCESS, 0)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return value, proc.returncode, err
+
+
+def test_emulate_takes_the_return_delay_in_us():
+    value, code, err = _return_delay_time("--return-delay-us", "40")
+    assert (value, code, err) == (20, 143, "")
+
+
+def test_emulate_return_delay_in_register_units_still_works_with_a_deprecation_line():
+    value, code, err = _return_delay_time("--return-delay", "20")
+    assert (value, code) == (20, 143)
+    assert err == RETURN_DELAY_DEPRECATED.format(us=40)
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--return-delay-us", "40", "--return-delay", "20"], ["not allowed with argument"]),
+    (["--return-delay-us", "509"], ["--return-delay-us = 509", "0..508"]),
+    (["--return-delay-us", "nan"], ["--return-delay-us = nan"]),
+    (["--return-delay-us", "-2"], ["--return-delay-us = -2"]),
+])
+def test_bad_return_delays_are_one_line_exit_2(flags, words):
+    code, out, err = run_cli("emulate", "--robot", ROBOT, *flags, timeout=60)
+    assert code == 2 and out == ""          # no pty printed: nothing served
+    assert err.count("\n") == 1
+    assert all(w in err for w in words), err
+
+
+def test_an_old_return_delay_out_of_range_keeps_its_exit_code_and_says_both():
+    code, out, err = run_cli("emulate", "--robot", ROBOT, "--return-delay", "255", timeout=60)
+    assert code == 2 and out == ""
+    warning, error = err.splitlines(keepends=True)
+    assert warning == RETURN_DELAY_DEPRECATED.format(us=510)
+    assert error.startswith("trajgen: error: --return-delay = 255: out of range")
+
+
+def _run_emulated(*extra, tmp_path):
+    return run_cli("run", MOTION, "--emulate", "--clock", "lockstep", "--no-plot", "--quiet",
+                   "--log", tmp_path / "run.csv", "--json", *extra)
+
+
+def test_run_takes_the_latency_timer_as_scan_spells_it(tmp_path):
+    import json
+
+    code, out, err = _run_emulated("--latency-timer-ms", "32", tmp_path=tmp_path)
+    assert code == 0, err
+    assert json.loads(out)["stopped"] == "done" and "deprecated" not in err
+
+
+def test_the_latency_timer_as_an_option_still_works_with_a_deprecation_line(tmp_path):
+    import json
+
+    code, out, err = _run_emulated("--option", "latency_timer_ms=32", tmp_path=tmp_path)
+    assert code == 0, err
+    assert json.loads(out)["stopped"] == "done"
+    assert err.splitlines(keepends=True)[0] == LATENCY_DEPRECATED
+
+
+def test_the_flag_and_the_parsed_option_are_the_same_backend_argument(capsys):
+    from trajgen.backends import get_backend
+    from trajgen.commands.arguments import backend_options
+
+    cls = get_backend("dynamixel")
+    parser = build_parser(only="run")
+    flag = parser.parse_args(["run", str(MOTION), "--latency-timer-ms", "8"])
+    option = parser.parse_args(["run", str(MOTION), "--option", "latency_timer_ms=8"])
+    assert backend_options(flag, cls) == {"latency_timer_ms": 8.0}
+    assert capsys.readouterr().err == ""
+    assert backend_options(option, cls) == {"latency_timer_ms": "8"}
+    assert capsys.readouterr().err == LATENCY_DEPRECATED
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--latency-timer-ms", "300"], ["--latency-timer-ms = 300", "0..255"]),
+    (["--latency-timer-ms", "nan"], ["--latency-timer-ms"]),
+    (["--option", "latency_timer_ms=300"], ["--option latency_timer_ms = '300'", "0..255"]),
+    (["--latency-timer-ms", "4", "--option", "latency_timer_ms=4"],
+     ["given twice", "--latency-timer-ms MS"]),
+])
+def test_bad_latency_timers_are_one_error_line_exit_2_before_the_port_opens(tmp_path, extra,
+                                                                            words):
+    code, out, err = run_cli("run", MOTION, "--backend", "dynamixel", "--port", "/dev/null",
+                             "--no-plot", "--log", tmp_path / "run.csv", *extra)
+    assert code == 2 and out == ""
+    errors = [line for line in err.splitlines() if not line.startswith("trajgen: warning:")]
+    assert len(errors) == 1 and all(w in errors[0] for w in words), err
+    assert not (tmp_path / "run.csv").exists()
+    if "--option" in extra and "--latency-timer-ms" not in extra:
+        assert err.splitlines(keepends=True)[0] == LATENCY_DEPRECATED
+
+
+def test_the_latency_flag_is_dynamixel_s(tmp_path):
+    code, _, err = run_cli("run", MOTION, "--latency-timer-ms", "4", "--no-plot", "--log",
+                           tmp_path / "run.csv")
+    assert code == 2 and err.count("\n") == 1
+    assert "'latency_timer_ms'" in err and "mujoco" in err

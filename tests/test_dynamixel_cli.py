@@ -45,11 +45,11 @@ def _short_motion(tmp_path, duration=1.5):
 
 @contextlib.contextmanager
 def emulate(*options):
-    """`trajgen emulate --robot wx250s --return-delay 0 *options` in its own process:
+    """`trajgen emulate --robot wx250s --return-delay-us 0 *options` in its own process:
     yields (process, pty path); stopped with SIGTERM (killed if it hangs) on the way out."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen([sys.executable, "-m", "trajgen", "emulate", "--robot", str(ROBOT),
-                             "--return-delay", "0", *options], cwd=ROOT, env=env,
+                             "--return-delay-us", "0", *options], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         yield proc, proc.stdout.readline().rstrip("\n")

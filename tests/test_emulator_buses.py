@@ -201,7 +201,7 @@ def _cpu_seconds(pid: int) -> float:
 
 
 def test_emulate_prints_a_line_per_bus_serves_both_idles_cheaply_and_ends_on_sigterm(tmp_path):
-    with _emulating("--robot", _pair(tmp_path), "--return-delay", "0",
+    with _emulating("--robot", _pair(tmp_path), "--return-delay-us", "0",
                     "--vanish", "right:3") as (proc, lines):
         assert [name for name, _ in lines] == ["left", "right"]
         paths = dict(lines)
@@ -344,7 +344,7 @@ def test_realtime_world_follows_the_latest_chain():
 
 def test_emulate_with_mujoco_serves_both_arms_of_one_world(tmp_path):
     with _emulating("--robot", _one_joint_pair(tmp_path), "--physics", "mujoco",
-                    "--return-delay", "0") as (_, lines):
+                    "--return-delay-us", "0") as (_, lines):
         paths = dict(lines)
         ph = PacketHandler(2.0)
         ports = {n: open_port(p, 1_000_000) for n, p in paths.items()}

@@ -53,7 +53,7 @@ def _serving(*args):
 
 
 def test_serves_its_servos_until_sigterm():
-    with _serving(*SERVOS, "--drop-rate", "0", "--return-delay", "0") as proc:
+    with _serving(*SERVOS, "--drop-rate", "0", "--return-delay-us", "0") as proc:
         path = proc.stdout.readline().strip()
         assert path.startswith("/dev/pts/") and os.path.exists(path)
         port = PortHandler(path)
@@ -228,7 +228,7 @@ def test_bindings_put_the_servos_on_the_mjcf_joints():
 
 
 def test_a_standalone_mujoco_arm_answers_through_the_sdk():
-    with _serving("--physics", "mujoco", "--mjcf", MJCF, "--return-delay", "0",
+    with _serving("--physics", "mujoco", "--mjcf", MJCF, "--return-delay-us", "0",
                   "--servo", "1:XM430-W350", "--bind", "1:waist:1000",
                   "--servo", "8:1060", "--bind", "8:wrist_rotate:3000:-1") as proc:
         path = proc.stdout.readline().strip()

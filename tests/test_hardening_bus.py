@@ -134,7 +134,7 @@ def test_a_servo_in_hardware_error_at_open_exits_1_with_one_json_object(chain, t
     chain.faults.hardware_error(4, OVERLOAD)
     code = main(["run", MOTION, "--backend", "dynamixel", "--port", chain.port_path, "--json",
                  "--no-plot", "--quiet", "--log", str(tmp_path / "log.csv"),
-                 "--option", "latency_timer_ms=1"])
+                 "--latency-timer-ms", "1"])
     out, err = capsys.readouterr()
     assert code == 1
     (line,) = out.splitlines()
@@ -158,6 +158,9 @@ def test_bad_backend_options_are_one_line_exit_2_before_the_port_opens(option, v
     code = main(["run", MOTION, "--backend", "dynamixel", "--port", "/nonexistent/tty",
                  "--no-plot", "--option", f"{option}={value}"])
     err = capsys.readouterr().err
+    if option == "latency_timer_ms":    # an old spelling: its deprecation line first
+        warning, _, err = err.partition("\n")
+        assert warning.startswith("trajgen: warning: --option latency_timer_ms is deprecated")
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("trajgen: error: "), err
     assert f"{option} = " in err and "expected" in err and "serial port" not in err, err
@@ -278,8 +281,8 @@ BAD_EMULATOR_ARGUMENTS = [
     (["--baud", "-1"], ["--baud = -1", "1000000"]),
     (["--baud", str(10 ** 30)], ["--baud"]),
     (["--baud", "fast"], ["--baud", "invalid int value"]),
-    (["--return-delay", "-1"], ["--return-delay = -1", "0..254"]),
-    (["--return-delay", "255"], ["--return-delay = 255"]),
+    (["--return-delay-us", "-1"], ["--return-delay-us = -1", "0..508"]),
+    (["--return-delay-us", "509"], ["--return-delay-us = 509"]),
     (["--clock", "lockstep", "--lockstep-dt", "1e308"], ["--lockstep-dt = 1e+308", "<= 1"]),
     (["--clock", "lockstep", "--lockstep-dt", "0"], ["--lockstep-dt = 0"]),
     (["--drop-rate", "0.5x"], ["--drop-rate", "invalid float value"]),
@@ -304,8 +307,8 @@ BAD_SERVO_ARGUMENTS = [
 def _refused(run, argv, capsys, monkeypatch, prefix):
     served = []
     # never serve: an argument wrongly accepted fails the test instead of hanging it
-    monkeypatch.setattr(emulator_main, "serve", lambda chain: served.append(chain) or 0)
-    monkeypatch.setattr(emulator_options, "serve", lambda chain: served.append(chain) or 0)
+    monkeypatch.setattr(emulator_main, "serve", lambda chain, links=None: served.append(chain) or 0)
+    monkeypatch.setattr(emulator_options, "serve", lambda chain, links=None: served.append(chain) or 0)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         try:
@@ -389,7 +392,7 @@ _FUZZ_OPTIONS = {
     "--latency-spike": rf"({_NUMBERISH})(@({_NUMBERISH}))?",
     "--silence": _NUMBERISH,
     "--drop-rate": _NUMBERISH, "--corrupt-rate": _NUMBERISH, "--garbage-rate": _NUMBERISH,
-    "--baud": _NUMBERISH, "--return-delay": _NUMBERISH, "--seed": _NUMBERISH,
+    "--baud": _NUMBERISH, "--return-delay-us": _NUMBERISH, "--seed": _NUMBERISH,
     "--lockstep-dt": _NUMBERISH,
     "--servo": rf"({_NUMBERISH}):(XM430-W350|XL430-W250|1020|x|)(:({_NUMBERISH}))?",
 }
@@ -405,7 +408,7 @@ def test_fuzzed_emulator_arguments_serve_or_are_one_line_exit_2(option, data):
             f"{option}={value}"]
     with pytest.MonkeyPatch.context() as mp, warnings.catch_warnings():
         warnings.simplefilter("error")
-        mp.setattr(emulator_main, "serve", lambda chain: 0)
+        mp.setattr(emulator_main, "serve", lambda chain, links=None: 0)
         err = io.StringIO()
         mp.setattr(sys, "stderr", err)
         try:
@@ -440,7 +443,7 @@ def test_sigterm_during_open_applies_the_stop_and_a_failed_one_is_exit_1(
 
     monkeypatch.setattr(BusLink, "_write_item", write_item)
     exit_code = main(["run", MOTION, "--backend", "dynamixel", "--port", chain.port_path,
-                      "--option", "latency_timer_ms=16", "--stop-policy", "torque_off",
+                      "--latency-timer-ms", "16", "--stop-policy", "torque_off",
                       "--json", "--quiet", "--no-plot", "--log", str(tmp_path / "log.csv")])
     out, err = capsys.readouterr()
     summary = json.loads(out)

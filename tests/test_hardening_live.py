@@ -376,7 +376,7 @@ def test_a_signal_while_the_bus_opens_ends_cleanly_and_removes_the_socket(tmp_pa
     master, slave = os.openpty()
     proc = subprocess.Popen(
         [sys.executable, "-m", "trajgen", "live", str(ROBOT_FILE), "--backend", "dynamixel",
-         "--port", os.ttyname(slave), "--option", "latency_timer_ms=255", "--socket",
+         "--port", os.ttyname(slave), "--latency-timer-ms", "255", "--socket",
          str(path), "--log", str(tmp_path / "live.csv")],
         cwd=ROOT, env=ENV, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)

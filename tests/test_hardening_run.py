@@ -158,7 +158,7 @@ def test_a_signal_while_the_dynamixel_backend_opens_ends_cleanly(tmp_path, signu
     master, slave = os.openpty()
     proc = subprocess.Popen(
         [sys.executable, "-m", "trajgen", "run", str(_motion(tmp_path)), "--backend",
-         "dynamixel", "--port", os.ttyname(slave), "--option", "latency_timer_ms=255",
+         "dynamixel", "--port", os.ttyname(slave), "--latency-timer-ms", "255",
          "--stop-policy", "torque_off", "--json", "--quiet", "--no-plot",
          "--log", str(tmp_path / "log.csv")],
         cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

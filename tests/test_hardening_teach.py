@@ -318,7 +318,7 @@ def test_one_signal_lets_the_open_finish_a_second_abandons_it(tmp_path):
     keys.write_text("0.1\n0.5\n1 q\n")
     proc = subprocess.Popen(
         [sys.executable, "-m", "trajgen", "teach", str(OMX), "--port", os.ttyname(slave),
-         "--option", "latency_timer_ms=255", "--keys", str(keys), "-o", str(out)],
+         "--latency-timer-ms", "255", "--keys", str(keys), "-o", str(out)],
         cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         import select

@@ -475,7 +475,7 @@ def test_realtime_teaching_takes_key_presses_from_a_pipe(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     hand = ROOT / "configs" / "teach" / "omx_hand.csv"
     emulator = subprocess.Popen([sys.executable, "-m", "trajgen", "emulate", "--robot",
-                                 str(OMX), "--hand", str(hand), "--return-delay", "0"],
+                                 str(OMX), "--hand", str(hand), "--return-delay-us", "0"],
                                 cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
     out = tmp_path / "realtime.toml"
     try:

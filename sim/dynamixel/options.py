@@ -92,8 +92,12 @@ def add_arguments(parser: argparse.ArgumentParser, *, defaults: dict | None = No
     parser.add_argument("--lockstep-dt", type=float, default=None, metavar="S",
                         help="physics seconds per goal write in lockstep "
                         f"({said['lockstep_dt']})")
-    parser.add_argument("--return-delay", type=int, metavar="N",
-                        help="Return Delay Time of every servo, x 2 us (default: factory 250)")
+    delay = parser.add_mutually_exclusive_group()
+    delay.add_argument("--return-delay-us", type=float, metavar="US",
+                       help="Return Delay Time of every servo, us, 0..508 in 2 us steps "
+                       "(default: the factory 500)")
+    delay.add_argument("--return-delay", type=int, metavar="N",
+                       help="deprecated: --return-delay-us 2N (Return Delay Time, x 2 us)")
     parser.add_argument("--poll", choices=("select", "spin"), default="select",
                         help="wait for instructions and wire time by sleeping, or by "
                         "busy-polling (answers within microseconds, as a servo does, but "
@@ -151,10 +155,19 @@ def chain_options(args: argparse.Namespace, *, lockstep_dt: float = 0.005) -> di
                              expected=exc.expected) from None
         kwargs["baud"] = args.baud
     if args.return_delay is not None:
+        print("trajgen: warning: --return-delay is deprecated and goes in the next release; "
+              f"use --return-delay-us {2 * args.return_delay} (the same delay in us)",
+              file=sys.stderr, flush=True)
         if not 0 <= args.return_delay <= 254:
             raise InputError("out of range", key="--return-delay", value=args.return_delay,
                              expected="0..254 (x 2 us)")
         kwargs["return_delay"] = args.return_delay
+    if args.return_delay_us is not None:
+        us = args.return_delay_us
+        if not (math.isfinite(us) and 0 <= us <= 508):
+            raise InputError("out of range", key="--return-delay-us", value=us,
+                             expected="0..508 us (Return Delay Time, 2 us steps)")
+        kwargs["return_delay"] = int(round(us / 2.0))
     return kwargs
 
 

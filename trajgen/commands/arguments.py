@@ -36,6 +36,37 @@ def add_motion_arguments(parser: argparse.ArgumentParser) -> None:
                              "left out instead of refused")
 
 
+def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
+    """The robot of a verb that takes one (live, teach): positional ``ROBOT`` or
+    ``--robot CONFIG``, the same robot config; :func:`robot_from_args` settles them."""
+    # str, not Path: Path("") is ".", and an empty value is refused as itself
+    parser.add_argument("robot", nargs="?", metavar="ROBOT",
+                        help="robot config (TOML); or --robot CONFIG")
+    parser.add_argument("--robot", dest="robot_config", metavar="CONFIG",
+                        help="robot config (TOML), as ROBOT is (give one of the two)")
+
+
+def robot_from_args(args: argparse.Namespace, verb: str) -> Path:
+    """The robot config ROBOT or --robot CONFIG names (``args.robot`` set to it); bad
+    input when neither is given or both name different files."""
+    for key, given in (("ROBOT", args.robot), ("--robot", args.robot_config)):
+        if given is not None and not given.strip():
+            raise InputError("empty path", key=key, value=given,
+                             expected="a robot config (TOML) path")
+    positional, flag = (None if given is None else Path(given)
+                        for given in (args.robot, args.robot_config))
+    if positional is None and flag is None:
+        raise InputError("no robot config given", key="ROBOT",
+                         expected=f"trajgen {verb} ROBOT or trajgen {verb} --robot CONFIG")
+    if positional is not None and flag is not None and \
+            positional.resolve() != flag.resolve():
+        raise InputError("two different robot configs", key="--robot", value=str(flag),
+                         expected=f"ROBOT or --robot CONFIG, one robot (ROBOT is "
+                                  f"{positional})")
+    args.robot = positional if positional is not None else flag
+    return args.robot
+
+
 def add_policy_arguments(parser: argparse.ArgumentParser, *, overshoot: bool) -> None:
     """--retime, --repair and (``overshoot``) --allow-overshoot, --tolerance, --speed."""
     parser.add_argument("--retime", action="store_true",
@@ -144,7 +175,28 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baud", action="append", metavar="BAUD|NAME=BAUD",
                         help="dynamixel: baud rate of every bus, or NAME=BAUD of one "
                         "(repeatable; default: the robot config's)")
+    add_latency_argument(parser)
     add_option_argument(parser)
+
+
+def add_latency_argument(parser: argparse.ArgumentParser) -> None:
+    """``--latency-timer-ms MS`` (dynamixel), the spelling of ``scan``; the backend's
+    ``latency_timer_ms``."""
+    parser.add_argument("--latency-timer-ms", type=float, metavar="MS",
+                        help="dynamixel: USB latency timer the timeouts assume, ms (default "
+                             "16, the SDK's; was --option latency_timer_ms)")
+
+
+def deprecated(old: str, new: str) -> None:
+    """The one line on stderr an old spelling gets while it still works (one release)."""
+    import sys
+
+    print(f"trajgen: warning: {old} is deprecated and goes in the next release; use {new}",
+          file=sys.stderr, flush=True)
+
+
+#: old spellings of backend options: ``--option KEY`` -> the flag to use instead
+DEPRECATED_OPTIONS = {"latency_timer_ms": "--latency-timer-ms MS"}
 
 
 def add_option_argument(parser: argparse.ArgumentParser) -> None:
@@ -213,31 +265,48 @@ def check_backend_numbers(args: argparse.Namespace) -> None:
                          value=args.max_gap)
 
 
-#: backend options that have a flag of their own taking a value (and --view, a switch)
-_FLAG_OPTIONS = ("mjcf", "initial", "video", "port", "baud")
-_FLAGGED = (*_FLAG_OPTIONS, "view")
+#: backend options that have a flag of their own taking a value (and --view, a switch):
+#: option key -> flag
+_FLAG_OPTIONS = {"mjcf": "--mjcf", "initial": "--initial", "video": "--video",
+                 "port": "--port", "baud": "--baud", "latency_timer_ms": "--latency-timer-ms"}
+_FLAGGED = {**_FLAG_OPTIONS, "view": "--view"}
+
+
+class BackendOptions(dict):
+    """The backend's keyword arguments from the command line; ``by_option``: the keys
+    that came from ``--option KEY=VALUE`` rather than a flag of their own."""
+
+    by_option: frozenset = frozenset()
 
 
 def named_by_flag(exc: BaseException, options: dict) -> BaseException:
     """``exc``, or, when it names a backend option the command line set, the same error
-    at that option's flag (--mjcf, --view, --port, --option KEY)."""
+    at the option as it was given (--mjcf, --view, --port, --option KEY)."""
     if isinstance(exc, TrajgenError) and exc.file is None and exc.key in options:
-        return exc.at(f"--{exc.key}" if exc.key in _FLAGGED else f"--option {exc.key}")
+        flagged = exc.key in _FLAGGED and exc.key not in getattr(options, "by_option", ())
+        return exc.at(_FLAGGED[exc.key] if flagged else f"--option {exc.key}")
     return exc
 
 
-def backend_options(args: argparse.Namespace, cls: type[Backend]) -> dict:
-    options = {}
+def backend_options(args: argparse.Namespace, cls: type[Backend]) -> BackendOptions:
+    options = BackendOptions()
     for key in _FLAG_OPTIONS:
-        if getattr(args, key) is not None:
+        if getattr(args, key, None) is not None:
             options[key] = getattr(args, key)
     if args.view:
         options["view"] = True
+    by_option = set()
     for item in args.option:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise InputError("backend option must be KEY=VALUE", key="--option", value=item)
         key, value = key.strip(), value.strip()
+        if key in DEPRECATED_OPTIONS and key in cls.options:
+            if key in options:
+                raise InputError("given twice, by its flag and by --option", key="--option",
+                                 value=item, expected=f"only {DEPRECATED_OPTIONS[key]}")
+            deprecated(f"--option {key}", DEPRECATED_OPTIONS[key])
+        by_option.add(key)
         if key in ("port", "baud") and key in options:
             # one per bus, as --port and --baud are: added to theirs, not replacing them
             previous = options[key]
@@ -254,4 +323,5 @@ def backend_options(args: argparse.Namespace, cls: type[Backend]) -> dict:
     if "video" in options and "video_title" in cls.options:
         motion = getattr(args, "motion", None) or getattr(args, "robot", None)
         options.setdefault("video_title", Path(motion).name)
+    options.by_option = frozenset(by_option & set(DEPRECATED_OPTIONS))
     return options

@@ -44,7 +44,8 @@ import numpy as np
 
 from trajgen.backends import get_backend
 from trajgen.commands.arguments import (add_backend_arguments, add_feedforward_argument,
-                                        backend_options,
+                                        add_robot_arguments, backend_options,
+                                        robot_from_args,
                                         check_backend_numbers, named_by_flag)
 from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
@@ -85,7 +86,7 @@ POLL_S = 0.05
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("robot", type=Path, help="robot config (TOML)")
+    add_robot_arguments(parser)
     add_backend_arguments(parser)
     emulated.add_arguments(parser)
     add_feedforward_argument(parser)
@@ -621,6 +622,7 @@ def _live(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     from trajgen.live import check_lookahead
 
     # every flag and file first: bad input opens no port and touches no servo
+    robot_from_args(args, "live")
     emulated.check_arguments(args)
     check_backend_numbers(args)
     if args.lookahead is not None:

@@ -40,7 +40,9 @@ import numpy as np
 
 from trajgen.backends import get_backend
 from trajgen.bounds import check_rate
-from trajgen.commands.arguments import add_option_argument, backend_options, named_by_flag
+from trajgen.commands.arguments import (add_latency_argument, add_option_argument,
+                                        add_robot_arguments,
+                                        backend_options, named_by_flag, robot_from_args)
 from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
@@ -57,7 +59,7 @@ PLAIN_EVERY_S = 0.5
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("robot", type=Path, metavar="ROBOT", help="robot config (TOML)")
+    add_robot_arguments(parser)
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="MOTION.toml",
                         help="the motion file to write")
     parser.add_argument("--backend", default=None,
@@ -86,6 +88,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "per bus")
     parser.add_argument("--baud", action="append", metavar="BAUD|NAME=BAUD",
                         help="baud rate, or NAME=BAUD of one bus")
+    add_latency_argument(parser)
     add_option_argument(parser)
     # backend_options reads the flags run has and teach does not
     parser.set_defaults(mjcf=None, initial=None, video=None, view=False)
@@ -236,6 +239,7 @@ def _interrupted(args: argparse.Namespace, signals: StopSignals, backend) -> int
 
 
 def _teach(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
+    robot_from_args(args, "teach")
     emulated.check_arguments(args, backend_default="dynamixel")
     robot = load_robot(args.robot)
     taught, rate = _validate(args, robot)

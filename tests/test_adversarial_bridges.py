@@ -125,7 +125,7 @@ def dataset_cases(w):
         (["dataset", "import", str(w["ds"]), *base, "--episode", "0", "-o",
           str(tmp / "m.txt")], [".toml"]),
         (["dataset", "import", str(w["ds"]), *base, "--episode", "0", "-o",
-          str(tmp / "t.toml"), "--tolerance", "nan"], ["--tolerance"]),
+          str(tmp / "t.toml"), "--fit-tolerance", "nan"], ["--fit-tolerance"]),
     ]
 
 

@@ -654,6 +654,13 @@ ROBOT_CHOICE = [
     ("teach-no-robot", "teach", [], ["ROBOT", "no robot config"]),
     ("teach-flag-missing", "teach", ["--robot", "MISSING"], ["missing.toml"]),
     ("teach-flag-directory", "teach", ["--robot", "DIR"], ["DIR"]),
+    # the fit's tolerance (teach --auto), new and old spellings
+    *[(f"teach-fit-tolerance-{v}", "teach", ["R", "--auto", "--fit-tolerance", v],
+       ["--fit-tolerance"]) for v in ("nan", "inf", "-inf", "0", "-1", "1e308", "0.2", "x")],
+    ("teach-old-tolerance-nan", "teach", ["R", "--auto", "--tolerance", "nan"],
+     ["--tolerance"]),
+    ("teach-both-fit-tolerances", "teach",
+     ["R", "--auto", "--fit-tolerance", "0.01", "--tolerance", "0.01"], ["--tolerance"]),
 ]
 
 

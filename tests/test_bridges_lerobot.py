@@ -87,7 +87,7 @@ def test_the_normalisations_are_undone_as_lerobots_motor_bus_computes_them():
 def test_import_fits_within_the_tolerance_and_gates_the_file(tmp_path, capsys):
     out = tmp_path / "ep1.toml"
     rc = main(["dataset", "import", str(FIXTURE), "--episode", "1", "--robot", str(KOCH_ROBOT),
-               "--calibration", str(CAL), "-o", str(out), "--tolerance", "0.005", "--json"])
+               "--calibration", str(CAL), "-o", str(out), "--fit-tolerance", "0.005", "--json"])
     result = json.loads(capsys.readouterr().out)
     assert rc == 0 and result["ok"] and result["frames"] == 60
     assert 2 <= result["keyframes"] < 60 and result["fit_error"] <= 0.005

@@ -355,3 +355,71 @@ def test_the_latency_flag_is_dynamixel_s(tmp_path):
                            tmp_path / "run.csv")
     assert code == 2 and err.count("\n") == 1
     assert "'latency_timer_ms'" in err and "mujoco" in err
+
+
+# --- row 5: --fit-tolerance, the fit's largest deviation (teach --auto, dataset) --------
+
+FIT_DEPRECATED = ("trajgen: warning: --tolerance (the fit's) is deprecated and goes in the "
+                  "next release; use --fit-tolerance RAD\n")
+
+
+@pytest.mark.parametrize("verb", [["teach"], ["dataset", "import"], ["dataset", "check"]])
+def test_the_fit_tolerance_has_its_own_name_and_the_old_one_parses_to_it(verb):
+    from trajgen.commands.arguments import fit_tolerance_from_args
+
+    parser = build_parser(only=verb[0])
+    rest = {"teach": [str(ROBOT), "-o", "t.toml", "--auto"],
+            "dataset": ["DIR", "--robot", str(ROBOT)]}[verb[0]]
+    if verb == ["dataset", "import"]:
+        rest += ["-o", "t.toml", "--episode", "0"]
+    new = parser.parse_args([*verb, *rest, "--fit-tolerance", "0.02"])
+    old = parser.parse_args([*verb, *rest, "--tolerance", "0.02"])
+    default = parser.parse_args([*verb, *rest])
+    assert fit_tolerance_from_args(new) == (0.02, "--fit-tolerance")
+    assert fit_tolerance_from_args(old) == (0.02, "--tolerance")
+    assert fit_tolerance_from_args(default) == (0.01, "--fit-tolerance")
+
+
+def test_check_keeps_tolerance_as_the_bracket_slack():
+    code, _, err = run_cli("check", MOTION, "--fit-tolerance", "0.01")
+    assert code == 2 and "unrecognized arguments: --fit-tolerance" in err
+
+
+@pytest.mark.parametrize("flags", [["--fit-tolerance", "0.01", "--tolerance", "0.01"]])
+@pytest.mark.parametrize("verb", [["teach", str(ROBOT), "--auto"], ["dataset", "check", "DIR",
+                                                                     "--robot", str(ROBOT)]])
+def test_both_spellings_of_the_fit_tolerance_are_bad_input(tmp_path, verb, flags):
+    extra = ["-o", tmp_path / "t.toml"] if verb[0] == "teach" else []
+    code, out, err = run_cli(*verb, *extra, *flags)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "not allowed with argument --fit-tolerance" in err
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("flag", ["--fit-tolerance", "--tolerance"])
+def test_a_fit_tolerance_out_of_range_names_the_spelling_given(tmp_path, flag):
+    code, out, err = run_cli("teach", ROBOT, "-o", tmp_path / "t.toml", "--auto", flag, "-1")
+    assert code == 2 and out == ""
+    lines = err.splitlines(keepends=True)
+    if flag == "--tolerance":
+        assert lines.pop(0) == FIT_DEPRECATED
+    assert lines == [f"trajgen: error: {flag} = -1.0: out of range; expected rad in (0, 0.1]\n"]
+    assert not (tmp_path / "t.toml").exists()
+
+
+def test_dataset_import_with_the_old_fit_spelling_still_imports_and_says_so(tmp_path):
+    import json
+
+    data = ROOT / "tests" / "data" / "lerobot_koch_v3"
+    robot = ROOT / "configs" / "robots" / "koch_v1_1.toml"
+    args = ["dataset", "import", data, "--episode", "0", "--robot", robot, "--json"]
+    calibration = sorted(data.glob("*.json"))
+    if calibration:
+        args += ["--calibration", calibration[0]]
+    new = run_cli(*args, "-o", tmp_path / "new.toml", "--fit-tolerance", "0.02")
+    old = run_cli(*args, "-o", tmp_path / "old.toml", "--tolerance", "0.02")
+    assert new[0] == old[0] and new[2] == "", new
+    assert old[2] == FIT_DEPRECATED
+    assert json.loads(new[1])["keyframes"] == json.loads(old[1])["keyframes"]
+    assert (tmp_path / "new.toml").read_text() == (tmp_path / "old.toml").read_text().replace(
+        "old.toml", "new.toml")

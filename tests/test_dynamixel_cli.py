@@ -263,7 +263,7 @@ def test_the_bus_budget_warning_follows_the_read_open_settled(tmp_path, capsys):
         assert _run(tmp_path, "--port", old_elbow.port_path, "--rate", "700", "--clock",
                     "lockstep", "--option", "health_every=0", *WATCHDOG) == 0
     err = capsys.readouterr().err
-    assert err.count("warning") == 1 and "above the bus budget of 649 Hz" in err, err
+    assert err.count("trajgen: warning") == 1 and "above the bus budget of 649 Hz" in err, err
     assert "Sync Write + Sync Read" in err
 
 

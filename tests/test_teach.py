@@ -265,7 +265,7 @@ def test_auto_reproduces_the_recording_within_tolerance_with_few_keyframes(tmp_p
     out = tmp_path / "auto.toml"
     tolerance = 0.01
     with _chain(hand_path) as chain:
-        code = _teach(chain, out, "--keys", keys, "--auto", "--tolerance", tolerance,
+        code = _teach(chain, out, "--keys", keys, "--auto", "--fit-tolerance", tolerance,
                       "--units", "rad")
     captured = capsys.readouterr()
     text = captured.out
@@ -373,7 +373,7 @@ def test_bad_input_is_exit_2_in_one_line_and_nothing_is_sent(tmp_path, capsys, c
             "output": ["--keys", good],
             "mujoco": ["--keys", good, "--backend", "mujoco"],
             "lockstep_live": [],
-            "tolerance": ["--keys", good, "--auto", "--tolerance", "-1"],
+            "tolerance": ["--keys", good, "--auto", "--fit-tolerance", "-1"],
             "read_every": ["--keys", good, "--option", "read_every=2"]}[case]
     out = tmp_path / "out.toml"
     if case == "output":                       # a folder that is a file: root cannot either
@@ -389,7 +389,7 @@ def test_bad_input_is_exit_2_in_one_line_and_nothing_is_sent(tmp_path, capsys, c
     expect = {"joint": "elbow", "keys": "not a time", "keys_order": "in time order",
               "one_key": "fewer than 2", "output": "-o", "lockstep_live": "--keys",
               "mujoco": "teach needs a backend that can release torque",
-              "tolerance": "--tolerance", "read_every": "read_every"}[case]
+              "tolerance": "--fit-tolerance", "read_every": "read_every"}[case]
     assert expect in err
 
 

@@ -67,6 +67,30 @@ def robot_from_args(args: argparse.Namespace, verb: str) -> Path:
     return args.robot
 
 
+#: the default of --fit-tolerance (teach --auto, dataset): rad
+DEFAULT_FIT_TOLERANCE = 0.01
+
+
+def add_fit_tolerance_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--fit-tolerance RAD``, the fit's largest deviation from the recording (``what``
+    says of what), and its old spelling ``--tolerance`` (which check, plot and run keep
+    for a keyframe bracket's slack); :func:`fit_tolerance_from_args` reads them."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--fit-tolerance", type=float, default=DEFAULT_FIT_TOLERANCE,
+                       metavar="RAD", help=f"{what}, rad (default {DEFAULT_FIT_TOLERANCE:g})")
+    group.add_argument("--tolerance", dest="old_fit_tolerance", type=float, metavar="RAD",
+                       help="deprecated: --fit-tolerance")
+
+
+def fit_tolerance_from_args(args: argparse.Namespace) -> tuple[float, str]:
+    """(the fit tolerance in rad, the flag that gave it); the old spelling says it is
+    deprecated on stderr."""
+    if args.old_fit_tolerance is not None:
+        deprecated("--tolerance (the fit's)", "--fit-tolerance RAD")
+        return args.old_fit_tolerance, "--tolerance"
+    return args.fit_tolerance, "--fit-tolerance"
+
+
 def add_policy_arguments(parser: argparse.ArgumentParser, *, overshoot: bool) -> None:
     """--retime, --repair and (``overshoot``) --allow-overshoot, --tolerance, --speed."""
     parser.add_argument("--retime", action="store_true",

@@ -4,7 +4,7 @@
 positions (``--columns action`` by default, or ``observation.state``), turns LeRobot's
 normalised values into rad (``--norm degrees|range_m100_100``, the gripper
 ``range_0_100``, with ``--calibration`` the arm's LeRobot calibration file), fits
-keyframes within ``--tolerance`` with the fitter ``teach --auto`` uses, writes the motion
+keyframes within ``--fit-tolerance`` with the fitter ``teach --auto`` uses, writes the motion
 file and passes it through the gate: exit 0 when it would run, 1 when the gate refuses
 it (the file is written, and the refusal named), 2 bad input.
 
@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from trajgen.bridges import lerobot
+from trajgen.commands.arguments import add_fit_tolerance_argument, fit_tolerance_from_args
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
 from trajgen.errors import InputError
@@ -48,8 +49,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calibration", type=Path, metavar="FILE.json",
                    help="the arm's LeRobot calibration file (ranges; needed by the range "
                         "modes)")
-    p.add_argument("--tolerance", type=float, default=0.01, metavar="RAD",
-                   help="how far the fitted curve may pass from a frame (default 0.01)")
+    add_fit_tolerance_argument(p, "how far the fitted curve may pass from a frame")
     p.add_argument("--kind", default="monotone", choices=("monotone", "catmull_rom", "linear"),
                    help="the fitted curve (default monotone: it never leaves a keyframe "
                         "bracket, which noisy frames make Catmull-Rom do)")
@@ -87,8 +87,9 @@ def run(args: argparse.Namespace) -> int:          # the handler is the sub-verb
 def _setup(args):
     from trajgen.robot import load_robot
 
+    args.tolerance, flag = fit_tolerance_from_args(args)
     if not (0.0 < args.tolerance <= MAX_TOLERANCE):
-        raise InputError("out of range", key="--tolerance", value=args.tolerance,
+        raise InputError("out of range", key=flag, value=args.tolerance,
                          expected=f"a distance in rad in (0, {MAX_TOLERANCE:g}]")
     robot = load_robot(args.robot)
     ds = lerobot.open_dataset(args.dataset)

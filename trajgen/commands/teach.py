@@ -7,7 +7,7 @@ Positions are read at the servo rate and shown live (a rich table on a terminal,
 line every half second otherwise).  Enter or space captures a keyframe with its time, q
 finishes (``--keys FILE`` scripts the presses: :func:`trajgen.teach.load_keys`).
 ``--auto`` records the whole time instead and keeps the fewest keyframes whose ``--kind``
-trajectory stays within ``--tolerance`` rad of the recording
+trajectory stays within ``--fit-tolerance`` rad of the recording
 (:func:`trajgen.teach.fit_keyframes`).  The torque comes back only through the final
 hold: goal = the present position, then torque on.
 
@@ -40,8 +40,9 @@ import numpy as np
 
 from trajgen.backends import get_backend
 from trajgen.bounds import check_rate
-from trajgen.commands.arguments import (add_latency_argument, add_option_argument,
-                                        add_robot_arguments,
+from trajgen.commands.arguments import (add_fit_tolerance_argument, add_latency_argument,
+                                        add_option_argument, add_robot_arguments,
+                                        fit_tolerance_from_args,
                                         backend_options, named_by_flag, robot_from_args)
 from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
@@ -72,11 +73,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "in s (1.5) or ticks (300t) from the start")
     parser.add_argument("--auto", action="store_true",
                         help="record continuously; keep the fewest keyframes within "
-                        "--tolerance")
+                        "--fit-tolerance")
     parser.add_argument("--kind", choices=FIT_KINDS, default="catmull_rom",
                         help="the motion's kind (and what --auto fits; default catmull_rom)")
-    parser.add_argument("--tolerance", type=float, default=0.01, metavar="RAD",
-                        help="--auto: largest deviation from the recording, rad (default 0.01)")
+    add_fit_tolerance_argument(parser, "--auto: largest deviation from the recording")
     parser.add_argument("--units", choices=sorted(UNITS), default="deg",
                         help="units of the written positions (default deg)")
     parser.add_argument("--rate", type=float, metavar="HZ",
@@ -115,8 +115,9 @@ def _validate(args: argparse.Namespace, robot: Robot) -> tuple[list[int], float]
     taught = _joints(robot, args.joints)
     rate = float(args.rate) if args.rate is not None else float(robot.rate_hz)
     check_rate(rate, key="--rate")
+    args.tolerance, flag = fit_tolerance_from_args(args)
     if not (math.isfinite(args.tolerance) and 0 < args.tolerance <= MAX_TOLERANCE):
-        raise InputError("out of range", key="--tolerance", value=args.tolerance,
+        raise InputError("out of range", key=flag, value=args.tolerance,
                          expected=f"rad in (0, {MAX_TOLERANCE:g}]")
     if args.output.suffix.lower() != ".toml":
         raise InputError("a motion file is TOML", key="-o", value=str(args.output),

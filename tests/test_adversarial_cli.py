@@ -752,7 +752,8 @@ def test_bus_budget_flag(sandbox, tmp_path, row, json_flag):
 TOP_LEVEL = [
     ("nothing", []), ("unknown-verb", ["nonsense"]), ("unknown-top-flag", ["--bogus"]),
     ("check-no-motion", ["check"]), ("check-no-motion-json", ["check", "--json"]),
-    ("plot-no-output", ["plot", "MOTION"]), ("run-two-motions", ["run", "MOTION", "MOTION"]),
+    ("plot-no-motion", ["plot"]), ("plot-empty-output", ["plot", "MOTION", "-o", ""]),
+    ("run-two-motions", ["run", "MOTION", "MOTION"]),
     ("emulate-no-robot", ["emulate"]), ("bus-budget-no-args", ["bus-budget", "--json"]),
     ("verb-unicode", ["chéck"]), ("empty-verb", [""]),
     ("flag-value-missing", ["run", "MOTION", "--rate"]),

@@ -423,3 +423,49 @@ def test_dataset_import_with_the_old_fit_spelling_still_imports_and_says_so(tmp_
     assert json.loads(new[1])["keyframes"] == json.loads(old[1])["keyframes"]
     assert (tmp_path / "new.toml").read_text() == (tmp_path / "old.toml").read_text().replace(
         "old.toml", "new.toml")
+
+
+# --- row 6: plot has a default output, as run has ---------------------------------------
+
+def _in(cwd, *args, timeout=120):
+    proc = subprocess.run([sys.executable, "-m", "trajgen", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, timeout=timeout)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_plot_without_o_writes_out_motion_png(tmp_path):
+    code, out, err = _in(tmp_path, "plot", MOTION)
+    assert code == 0, err
+    written = tmp_path / "out" / f"{MOTION.stem}.png"
+    assert out == f"wrote {Path('out') / written.name}\n"
+    assert written.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [written.name]
+
+
+def test_plot_and_run_defaults_do_not_overwrite_each_other(tmp_path):
+    from trajgen.commands.plot import default_output
+
+    assert default_output(MOTION) == Path("out") / f"{MOTION.stem}.png"
+    assert default_output(MOTION) != Path("out") / f"{MOTION.stem}-run.png"
+
+
+def test_plot_of_a_tool_space_motion_without_o_writes_both_figures(tmp_path):
+    motion = ROOT / "configs" / "motions" / "wx250s_tool_arc.toml"
+    code, out, err = _in(tmp_path, "plot", motion)
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        f"{motion.stem}-joints.png", f"{motion.stem}.png"]
+
+
+def test_plot_s_default_folder_that_is_a_file_is_bad_input(tmp_path):
+    (tmp_path / "out").write_text("not a folder")
+    code, out, err = _in(tmp_path, "plot", MOTION)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "--output" in err and "out" in err and "Traceback" not in err
+    assert (tmp_path / "out").read_text() == "not a folder"
+
+
+def test_plot_with_o_still_writes_there(tmp_path):
+    code, _, err = _in(tmp_path, "plot", MOTION, "-o", tmp_path / "mine.svg")
+    assert code == 0, err
+    assert (tmp_path / "mine.svg").exists() and not (tmp_path / "out").exists()

@@ -1,4 +1,5 @@
-"""`trajgen plot MOTION -o FILE.png`: position, velocity and acceleration per joint.
+"""`trajgen plot MOTION [-o FILE.png]`: position, velocity and acceleration per joint
+(default output: out/<motion>.png, beside run's out/<motion>-run.png).
 
 The curve drawn is the one the gate (:mod:`trajgen.gate`) passes, retimed and repaired
 as asked, with its exact report: violations are marked, nothing is refused.
@@ -22,14 +23,17 @@ from trajgen.gate import Gated, pass_gate
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_motion_arguments(parser)
-    parser.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.png",
-                        help="image to write (.png, .svg, .pdf, ...: what matplotlib writes)")
+    parser.add_argument("-o", "--output", type=Path, metavar="FILE.png",
+                        help="image to write (.png, .svg, .pdf, ...: what matplotlib writes; "
+                             "default: out/<motion>.png)")
     add_policy_arguments(parser, overshoot=False)
 
 
 def run(args: argparse.Namespace) -> int:
     from trajgen.plotting import check_plot_path, plot_trajectory
 
+    if args.output is None:
+        args.output = default_output(args.motion)
     check_plot_path(args.output, "--output")
     motion = motion_from_args(args)
     policy = policy_from_args(args)
@@ -61,6 +65,12 @@ def run(args: argparse.Namespace) -> int:
                          expected="a writable path") from None
     print(f"wrote {out}")
     return 0
+
+
+def default_output(motion: Path) -> Path:
+    """Where ``plot`` writes without ``-o``: out/<motion's stem>.png (run's plot is
+    out/<stem>-run.png, so the two do not overwrite each other)."""
+    return Path("out") / f"{Path(motion).stem}.png"
 
 
 def tool_plot_path(path: Path) -> Path:

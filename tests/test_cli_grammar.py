@@ -195,11 +195,12 @@ def test_live_names_its_log_after_the_robot_given_by_flag(tmp_path):
     assert (tmp_path / "out" / "myarm-live.csv").exists()
 
 
-@pytest.mark.parametrize("verb", ["live", "teach"])
+@pytest.mark.parametrize("verb", ["live", "teach", "identify"])
 def test_two_different_robots_are_bad_input(tmp_path, verb):
     other = ROOT / "configs" / "robots" / "vx300s.toml"
     written = tmp_path / "taught.toml"
-    extra = ["-o", written] if verb == "teach" else ["--log", written.with_suffix(".csv")]
+    extra = (["-o", written] if verb in ("teach", "identify") else
+             ["--log", written.with_suffix(".csv")])
     code, out, err = run_cli(verb, ROBOT, "--robot", other, *extra)
     assert code == 2 and out == ""
     assert err == (f"trajgen: error: --robot = {str(other)!r}: two different robot configs; "
@@ -207,7 +208,7 @@ def test_two_different_robots_are_bad_input(tmp_path, verb):
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("verb", ["live", "teach"])
+@pytest.mark.parametrize("verb", ["live", "teach", "identify"])
 def test_no_robot_at_all_is_bad_input(tmp_path, verb):
     import json
 
@@ -216,13 +217,14 @@ def test_no_robot_at_all_is_bad_input(tmp_path, verb):
     assert code == 2
     assert err.count("\n") == 1 and "no robot config given" in err
     assert f"trajgen {verb} --robot CONFIG" in err
-    if verb == "live":                  # teach has no --json
+    if verb != "teach":                 # teach has no --json
         assert json.loads(out)["exit_code"] == 2
 
 
-def test_teach_reads_the_robot_given_by_flag(tmp_path):
+@pytest.mark.parametrize("verb", ["teach", "identify"])
+def test_teach_and_identify_read_the_robot_given_by_flag(tmp_path, verb):
     # the robot loads (its joints are known) and the next check refuses: nothing opened
-    code, _, err = run_cli("teach", "--robot", ROBOT, "-o", tmp_path / "t.toml", "--joints",
+    code, _, err = run_cli(verb, "--robot", ROBOT, "-o", tmp_path / "t.toml", "--joints",
                            "nosuch")
     assert code == 2 and err.count("\n") == 1
     assert "--joints" in err and "waist" in err

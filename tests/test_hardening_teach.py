@@ -318,7 +318,7 @@ def test_one_signal_lets_the_open_finish_a_second_abandons_it(tmp_path):
     keys.write_text("0.1\n0.5\n1 q\n")
     proc = subprocess.Popen(
         [sys.executable, "-m", "trajgen", "teach", str(OMX), "--port", os.ttyname(slave),
-         "--option", "latency_timer_ms=255", "--keys", str(keys), "-o", str(out)],
+         "--latency-timer-ms", "255", "--keys", str(keys), "-o", str(out)],
         cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         import select
@@ -402,9 +402,9 @@ TEACH_ROWS = [
     ("rate-nan", ["--rate", "nan"], ["--rate"]),
     ("rate-huge", ["--rate", "1e300"], ["--rate"]),
     ("rate-text", ["--rate", "fast"], ["--rate"]),
-    ("tolerance-nan", ["--auto", "--tolerance", "nan"], ["--tolerance"]),
-    ("tolerance-huge", ["--auto", "--tolerance", "1e9"], ["--tolerance"]),
-    ("tolerance-negative", ["--auto", "--tolerance", "-0.1"], ["--tolerance"]),
+    ("tolerance-nan", ["--auto", "--fit-tolerance", "nan"], ["--fit-tolerance"]),
+    ("tolerance-huge", ["--auto", "--fit-tolerance", "1e9"], ["--fit-tolerance"]),
+    ("tolerance-negative", ["--auto", "--fit-tolerance", "-0.1"], ["--fit-tolerance"]),
     ("output-not-toml", ["-o", "OUT.txt"], ["-o", ".toml"]),
     ("output-is-robot", ["-o", "ROBOT"], ["-o"]),
     ("output-is-keys", ["--keys", "KEYS_TOML", "-o", "KEYS_TOML"], ["-o"]),

@@ -79,23 +79,29 @@ def add_arguments(parser: argparse.ArgumentParser, *, defaults: dict | None = No
     ``lockstep_dt`` (see :data:`DEFAULTS`), for a caller that supplies its own."""
     said = {**DEFAULTS, **(defaults or {})}
     parser.add_argument("--physics", choices=PHYSICS, default="first-order",
-                        help="shaft model: profile-following first order, or the MuJoCo arm")
+                        help="shaft model: profile-following first order, or the MuJoCo arm "
+                        "(default first-order)")
     parser.add_argument("--mjcf", metavar="PATH", help="MJCF for --physics mujoco "
                         f"({said['mjcf']})")
     parser.add_argument("--baud", type=int, help=f"bus baud rate ({said['baud']})")
     parser.add_argument("--wire-timing", action="store_true",
                         help="delay replies by their bytes' time at the baud plus Return Delay Time")
     parser.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
-                        help="shaft time: wall clock, or one --lockstep-dt per goal write")
+                        help="shaft time: wall clock, or one --lockstep-dt per goal write "
+                        "(default realtime)")
     parser.add_argument("--lockstep-dt", type=float, default=None, metavar="S",
                         help="physics seconds per goal write in lockstep "
                         f"({said['lockstep_dt']})")
-    parser.add_argument("--return-delay", type=int, metavar="N",
-                        help="Return Delay Time of every servo, x 2 us (default: factory 250)")
+    delay = parser.add_mutually_exclusive_group()
+    delay.add_argument("--return-delay-us", type=float, metavar="US",
+                       help="Return Delay Time of every servo, us, 0..508 in 2 us steps "
+                       "(default: the factory 500)")
+    delay.add_argument("--return-delay", type=int, metavar="N",
+                       help="deprecated: --return-delay-us 2N (Return Delay Time, x 2 us)")
     parser.add_argument("--poll", choices=("select", "spin"), default="select",
                         help="wait for instructions and wire time by sleeping, or by "
                         "busy-polling (answers within microseconds, as a servo does, but "
-                        "takes a whole CPU: for loop-rate measurements)")
+                        "takes a whole CPU: for loop-rate measurements; default select)")
     parser.add_argument("--link", action="append", default=[], metavar="PATH|NAME=PATH",
                         help="keep a symlink at PATH to the pty while serving (NAME=PATH "
                         "per bus of a robot on several buses); removed at exit; a dangling "
@@ -103,13 +109,13 @@ def add_arguments(parser: argparse.ArgumentParser, *, defaults: dict | None = No
     faults = parser.add_argument_group(
         "fault injection", "@S: S seconds after the emulator starts serving (when it prints "
         "its pty path); without @S, at once")
-    faults.add_argument("--seed", type=int, default=0, help="seed of the random faults")
+    faults.add_argument("--seed", type=int, default=0, help="seed of the random faults (default 0)")
     faults.add_argument("--drop-rate", type=float, default=0.0, metavar="F",
-                        help="fraction of status replies lost")
+                        help="fraction of status replies lost (default 0)")
     faults.add_argument("--corrupt-rate", type=float, default=0.0, metavar="F",
-                        help="fraction of status replies with a bad CRC")
+                        help="fraction of status replies with a bad CRC (default 0)")
     faults.add_argument("--garbage-rate", type=float, default=0.0, metavar="F",
-                        help="fraction of replies preceded by 16 random bytes")
+                        help="fraction of replies preceded by 16 random bytes (default 0)")
     faults.add_argument("--silence", action="append", default=[], metavar="ID",
                         help="a servo that executes but never replies (repeatable; "
                         "NAME:ID on a robot with several buses)")
@@ -149,10 +155,19 @@ def chain_options(args: argparse.Namespace, *, lockstep_dt: float = 0.005) -> di
                              expected=exc.expected) from None
         kwargs["baud"] = args.baud
     if args.return_delay is not None:
+        print("trajgen: warning: --return-delay is deprecated and goes in the next release; "
+              f"use --return-delay-us {2 * args.return_delay} (the same delay in us)",
+              file=sys.stderr, flush=True)
         if not 0 <= args.return_delay <= 254:
             raise InputError("out of range", key="--return-delay", value=args.return_delay,
                              expected="0..254 (x 2 us)")
         kwargs["return_delay"] = args.return_delay
+    if args.return_delay_us is not None:
+        us = args.return_delay_us
+        if not (math.isfinite(us) and 0 <= us <= 508):
+            raise InputError("out of range", key="--return-delay-us", value=us,
+                             expected="0..508 us (Return Delay Time, 2 us steps)")
+        kwargs["return_delay"] = int(round(us / 2.0))
     return kwargs
 
 

@@ -28,8 +28,9 @@ import numpy as np
 
 from trajgen.backends import get_backend
 from trajgen.commands import emulated
-from trajgen.commands.arguments import (add_backend_arguments, backend_options,
-                                        check_backend_numbers, named_by_flag)
+from trajgen.commands.arguments import (add_backend_arguments, add_robot_arguments,
+                                        backend_options, check_backend_numbers,
+                                        named_by_flag, robot_from_args)
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
 from trajgen.errors import BackendError, InputError, TrajgenError
@@ -47,7 +48,7 @@ WRITTEN_KEYS = ("stiffness", "max_velocity", "max_acceleration", "path_tolerance
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("robot", type=Path, help="robot config (TOML)")
+    add_robot_arguments(parser)
     add_backend_arguments(parser)
     emulated.add_arguments(parser)
     parser.add_argument("--pose", metavar="Q1,Q2,...",
@@ -222,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, stop: StopSignals, made: dict) -> int:
+    robot_from_args(args, "identify")
     emulated.check_arguments(args)
     check_backend_numbers(args)
     try:

@@ -348,13 +348,15 @@ def check_trajectory(traj: PiecewiseCubic, lower=None, upper=None, max_velocity=
         checked.append("acceleration")
         _limit_rows(traj, rows, "acceleration", 2, amax, -amax)
     checked.append("velocity_jump")
-    _velocity_jumps(traj, rows, from_rest or not traj.periodic)
+    # Both jump checks need the inner knots' velocity jumps: found once.
+    inner = _inner_velocity_jumps(traj)
+    _velocity_jumps(traj, rows, from_rest or not traj.periodic, inner)
     if jmax is not None:
         checked.append("jerk")
         _jerk_rows(traj, rows, jmax)
     if jump is not None:
         checked.append("acceleration_jump")
-        _acceleration_jumps(traj, rows, jump, from_rest or not traj.periodic)
+        _acceleration_jumps(traj, rows, jump, from_rest or not traj.periodic, inner)
     return CheckReport(rows.columns(), traj.joint_names, J, S, checked)
 
 
@@ -603,11 +605,12 @@ def _inner_velocity_jumps(traj) -> np.ndarray:
     return np.abs(leave - arrive) > 1e-9 * scale
 
 
-def _acceleration_jumps(traj, rows, bound, from_rest):
+def _acceleration_jumps(traj, rows, bound, from_rest, inner=None):
     """Acceleration jumps |a_leaving - a_arriving| above ``bound`` (J,) at every knot
     where the velocity is continuous: value = |jump|, bound = the bound.  from_rest: the
     start leaves and the end arrives at zero acceleration (where the velocity is at rest
-    there; elsewhere that is a velocity jump already); a periodic curve also wraps."""
+    there; elsewhere that is a velocity jump already); a periodic curve also wraps.
+    inner: :func:`_inner_velocity_jumps` of traj, where the caller has it."""
     t, K, J = traj.times, traj.times.size, traj.n_joints
     d2 = traj.planes(2)
     # An arriving acceleration is 2 c2 + 6 c3 h (+ ...): its rounding grows with those
@@ -644,7 +647,9 @@ def _acceleration_jumps(traj, rows, bound, from_rest):
     arrive, leave = knot_accelerations(traj)
     jump = leave - arrive                                           # (K - 2, J)
     allowance = np.maximum(slack[:-1], slack[1:])
-    over = ~_inner_velocity_jumps(traj) & (np.abs(jump) > bound + allowance)
+    if inner is None:
+        inner = _inner_velocity_jumps(traj)
+    over = ~inner & (np.abs(jump) > bound + allowance)
     idx = np.flatnonzero(over)
     if not idx.size:
         return
@@ -654,12 +659,13 @@ def _acceleration_jumps(traj, rows, bound, from_rest):
                   np.abs(jump.reshape(-1).take(idx)), bound.take(joint))
 
 
-def _velocity_jumps(traj, rows, from_rest):
+def _velocity_jumps(traj, rows, from_rest, inner=None):
     """Velocity discontinuities: value = velocity leaving, bound = velocity arriving.
 
     from_rest: the curve is played from rest to rest, so a non-zero start or end velocity
     is a jump; a periodic curve also jumps where its velocity does not wrap around; and
-    inner knots jump where a broken tangent (velocities_out) says so."""
+    inner knots jump where a broken tangent (velocities_out) says so.  inner:
+    :func:`_inner_velocity_jumps` of traj, where the caller has it."""
     t = traj.times
     K = t.size
     d1, h = traj.planes(1), traj.segment_durations
@@ -689,7 +695,7 @@ def _velocity_jumps(traj, rows, from_rest):
     if traj.continuous_velocity or K < 3:
         return                                          # C1 by construction inside
     # Arriving at knot i + 1: the end of segment i; leaving it: the start of segment i + 1.
-    idx = np.flatnonzero(_inner_velocity_jumps(traj))
+    idx = np.flatnonzero(_inner_velocity_jumps(traj) if inner is None else inner)
     if not idx.size:
         return
     arrive, leave = traj.segment_ends(1)[:-1], d1[0, 1:]

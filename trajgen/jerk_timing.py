@@ -30,6 +30,8 @@ of :mod:`trajgen.scurve` where this returns None.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
@@ -83,6 +85,20 @@ class _SegmentPlanner:
         profiles = self.out.profiles[0]
         planned = not any(pr.brake.duration for pr in profiles)
         return self.out.duration, [(pr.t, pr.j) for pr in profiles], planned
+
+
+_PLANNERS = threading.local()
+
+
+def _planner(J, vmax, amax, jmax, least):
+    """The :class:`_SegmentPlanner` for these limits, kept per thread for the next plan
+    under the same limits (a live session plans many): building Ruckig's instance and
+    setting its limits costs as much as a plan."""
+    key = (J, vmax.tobytes(), amax.tobytes(), jmax.tobytes(), float(least))
+    kept = getattr(_PLANNERS, "kept", None)
+    if kept is None or kept[0] != key:
+        kept = _PLANNERS.kept = (key, _SegmentPlanner(J, vmax, amax, jmax, least))
+    return kept[1]
 
 
 def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
@@ -151,7 +167,7 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
     sgn = np.sign(d)
     v_start, a_start, movable = _starting_states(p, d, sgn, vmax, amax, jmax, rest)
     scale = np.ones((K, J))
-    planner = _SegmentPlanner(J, vmax, amax, jmax, least)
+    planner = _planner(J, vmax, amax, jmax, least)
     p_rows = p.tolist()
     T = np.where(holds, hold, 0.0)
     t = np.zeros((S, J, _PHASES))

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from trajgen.piecewise import PiecewiseCubic
+from trajgen.piecewise import PiecewiseCubic, as_times
 
 #: Switch times closer than this (s) to a knot are merged into it (the Hermite planner's
 #: bang-bang knots; the S-curves merge only switch times that coincide in float64).
@@ -444,15 +444,18 @@ def phase_states(v0, a0, t, j):
     """Integrate phases of constant jerk from a start state: v0, a0 (..., ) rad/s and
     rad/s^2, phase durations t and jerks j (..., n) s and rad/s^3 -> (x, v, a) (..., n + 1)
     at every phase boundary (x from 0; the first column is the start)."""
-    v0, a0 = np.asarray(v0, dtype=float)[..., None], np.asarray(a0, dtype=float)[..., None]
-    zero = np.zeros(t.shape[:-1] + (1,))
+    shape = t.shape[:-1] + (t.shape[-1] + 1,)
+    x, v, a = np.empty(shape), np.empty(shape), np.empty(shape)
     jt = j * t
-    a = np.concatenate([a0, a0 + np.cumsum(jt, axis=-1)], axis=-1)
+    a[..., 0] = a0
+    np.cumsum(jt, axis=-1, out=a[..., 1:])
+    a[..., 1:] += a[..., :1]
     a_in = a[..., :-1]
-    dv = t * (a_in + 0.5 * jt)
-    v = np.concatenate([v0, v0 + np.cumsum(dv, axis=-1)], axis=-1)
-    dx = t * (v[..., :-1] + t * (0.5 * a_in + jt / 6.0))
-    x = np.concatenate([zero, np.cumsum(dx, axis=-1)], axis=-1)
+    v[..., 0] = v0
+    np.cumsum(t * (a_in + 0.5 * jt), axis=-1, out=v[..., 1:])
+    v[..., 1:] += v[..., :1]
+    x[..., 0] = 0.0
+    np.cumsum(t * (v[..., :-1] + t * (0.5 * a_in + jt / 6.0)), axis=-1, out=x[..., 1:])
     return x, v, a
 
 
@@ -462,7 +465,8 @@ def lowest_velocity(v, a, t, j):
     boundaries and, inside a phase, the vertex where the acceleration crosses zero."""
     with np.errstate(all="ignore"):
         tau = np.where(j != 0.0, -a[..., :-1] / np.where(j != 0.0, j, 1.0), 0.0)
-    tau = np.clip(tau, 0.0, t)
+    # np.minimum / np.maximum, not np.clip: the same values without clip's Python layer
+    tau = np.minimum(np.maximum(tau, 0.0, out=tau), t, out=tau)
     vertex = v[..., :-1] + tau * (a[..., :-1] + 0.5 * tau * j)
     return np.minimum(v.min(axis=-1), vertex.min(axis=-1))
 
@@ -483,7 +487,8 @@ def phases_to_cubic(p, states, t, j, starts, names, kind="jerk_limited") -> Piec
                          merge=8.0 * float(np.spacing(starts[-1])))
     seg, tau, tau_m = piece_segments(knots, starts)
     # each piece from the phase at its midpoint (the last phase takes what is left)
-    phase = np.sum(tau_m[:, None, None] >= bounds[seg][..., :-1], axis=-1)    # (N, J)
+    passed = np.greater_equal(tau_m[:, None, None], bounds[seg][..., :-1]).view(np.uint8)
+    phase = passed.sum(axis=-1, dtype=np.uint8).astype(np.intp)            # (N, J)
     row = seg[:, None] * J + np.arange(J)[None, :]                         # (N, J)
     at = row * n + phase                  # the phase of each piece in (S, J, n) arrays
     Jk = j.reshape(-1).take(at)
@@ -496,4 +501,8 @@ def phases_to_cubic(p, states, t, j, starts, names, kind="jerk_limited") -> Piec
     coeffs[:, 1] = V + dt * (A + 0.5 * dt * Jk)
     coeffs[:, 2] = 0.5 * (A + dt * Jk)
     coeffs[:, 3] = Jk / 6.0
-    return PiecewiseCubic(knots, coeffs, joint_names=names, kind=kind)
+    if not np.isfinite(coeffs).all():      # the constructor says where, as InputError
+        return PiecewiseCubic(knots, coeffs, joint_names=names, kind=kind)
+    # Knots strictly increasing by construction (switch_knots), coefficients finite and
+    # made here: what the constructor would check and copy.
+    return PiecewiseCubic._checked(as_times(knots), coeffs, joint_names=names, kind=kind)

@@ -358,3 +358,74 @@ def test_a_stiff_jerk_brake_from_rounding_residue_has_no_acceleration_jump():
     rep = check_trajectory(brake, None, None, None, None, brackets=False, max_jerk=jmax,
                            max_acceleration_jump=0.0)
     assert rep.ok, rep.table()
+
+
+def _passes(traj, goal, vel):
+    """The knot where traj is at ``goal``: (its velocity, acceleration) there."""
+    at = [t for t in traj.times if np.allclose(traj(t), goal, atol=1e-9)]
+    assert at, "the plan never passes the last keyframe"
+    return traj(at[0], 1), traj(at[0], 2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_replace_passes_its_last_keyframe_at_the_velocities_given_with_jerk_limits(
+        robot, seed, monkeypatch):
+    # the refusal is gone: several keyframes, the last with velocities, on a jerk robot,
+    # mid-motion; the last keyframe passed at its velocities, then braked to rest; every
+    # plan proven and the streamed timeline C2 and jerk-limited under dense sampling
+    rng = np.random.default_rng(100 + seed)
+    lt = LiveTrajectory(robot, RATE, middle(rng, robot))
+    rec = Recorder(lt)
+    rec.change("move_to", middle(rng, robot))
+    rec.run(int(rng.integers(10, 40)))
+    pos = middle(rng, robot, 3)
+    step = pos[-1] - pos[-2]
+    # even seeds: every joint along its last step, slow enough to reach one way (the
+    # plan through the keyframes passes the last at it); odd seeds: one joint against
+    # its step (the plan stops at the keyframe before, then Ruckig's move to the last)
+    vel = 0.04 * robot.max_velocity * np.sign(step)
+    vel[::2] = 0.0
+    against = seed % 2 == 1
+    if against:
+        vel[1] = -vel[1]
+    fallback = []
+    real = LiveTrajectory._through_then_goal
+    monkeypatch.setattr(LiveTrajectory, "_through_then_goal",
+                        lambda self, *a: fallback.append(1) or real(self, *a))
+    sw = rec.change("replace", [{"positions": q} for q in pos[:-1]]
+                    + [{"positions": pos[-1], "velocities": vel}])
+    assert sw.kind == "replace"
+    assert bool(fallback) == against
+    traj = lt._pieces[-1].traj
+    v_at, a_at = _passes(traj, pos[-1], vel)
+    np.testing.assert_allclose(v_at, vel, atol=1e-8)
+    if not against:
+        np.testing.assert_allclose(a_at, 0.0, atol=1e-8)
+    rec.run(int(traj.duration * RATE) + 400)
+    whole = assert_c2_and_jerk_limited(rec, robot)
+    np.testing.assert_allclose(whole(whole.t_end, 1), 0.0, atol=1e-12)
+    # dense sampling of the plan itself against the limits
+    t = np.linspace(traj.t0, traj.t_end, 20001)
+    for d, lim in ((1, robot.max_velocity), (2, robot.max_acceleration)):
+        assert (np.abs(traj(t, d)) <= lim * (1 + 1e-9)).all()
+    jerk = np.diff(traj(t, 2), axis=0) / np.diff(t)[:, None]
+    assert (np.abs(jerk) <= robot.max_jerk * (1 + 1e-6)).all()
+    assert (traj(t) >= robot.lower - 1e-9).all() and (traj(t) <= robot.upper + 1e-9).all()
+
+
+def test_replace_with_end_velocities_over_trajgen_live_on_a_jerk_robot(tmp_path):
+    cfg = robot_with_jerk(tmp_path)
+    robot = load_robot(cfg)
+    mid = 0.5 * (robot.lower + robot.upper)
+    a, b = (mid + 0.1).tolist(), (mid + 0.25).tolist()
+    vel = [0.2, 0.0, 0.1, 0.0, 0.0, 0.0][:robot.n_joints]
+    lines = [{"cmd": "replace", "keyframes": [{"positions": a},
+                                              {"positions": b, "velocities": vel}]},
+             {"cmd": "wait", "ticks": 600}, {"cmd": "state"}]
+    proc = subprocess.run([sys.executable, "-m", "trajgen", "live", str(cfg), "--clock",
+                           "lockstep"], input="".join(json.dumps(x) + "\n" for x in lines),
+                          cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    replies = [json.loads(x) for x in proc.stdout.splitlines()]
+    assert replies[0]["ok"], replies[0]
+    assert replies[-1]["event"] == "summary" and replies[-1]["events"]["refusals"] == 0

@@ -680,10 +680,10 @@ class LiveTrajectory:
         if vel is not None or acc is not None or sync != "time":
             if len(pos) == 1:
                 return self._move_plan(state, pos[0], times[0], vel, acc, sync)
-            if self.jmax is not None or acc is not None or sync != "time":
-                raise Refused("velocities with jerk limits, accelerations or sync on a "
-                              "replace of several keyframes: not supported yet (one "
-                              "keyframe, or move_to, takes them)", kind=kind)
+            if acc is not None or sync != "time":
+                raise Refused("accelerations or sync on a replace of several keyframes: "
+                              "not supported yet (one keyframe, or move_to, takes them)",
+                              kind=kind)
             return self._keyframe_plan(state, times, pos, kind, end_velocity=vel), ""
         return self._keyframe_plan(state, times, pos, kind), ""
 
@@ -903,31 +903,37 @@ class LiveTrajectory:
             moving = moving or (acceleration is not None and np.any(acceleration != 0.0))
             if not (moving and brake_after):
                 return traj
-            end = end_state(traj)
-            brake = (plan_jerk_brake(end, self.amax, self.jmax, joint_names=names)
-                     if self.jmax is not None else
-                     plan_brake(end, self.amax, joint_names=names))
-            whole = joined([traj, brake], names, kind)
-            bad = position_breach(whole, self.lower, self.upper)
-            if bad:
-                raise Refused(f"braking after the goal's velocity: {bad}", kind=kind)
-            return whole
+            return self._brake_after(traj, kind, "the goal's velocity")
         except Refused as e:
             raise Refused(e.reason, kind=kind) from None
+
+    def _brake_after(self, traj, kind, what):
+        """``traj`` and then each joint's brake to rest from its end state (jerk-limited
+        with jerk limits); Refused where that leaves a joint limit."""
+        names = self.joint_names
+        end = end_state(traj)
+        brake = (plan_jerk_brake(end, self.amax, self.jmax, joint_names=names)
+                 if self.jmax is not None else
+                 plan_brake(end, self.amax, joint_names=names))
+        whole = joined([traj, brake], names, kind)
+        bad = position_breach(whole, self.lower, self.upper)
+        if bad:
+            raise Refused(f"braking after {what}: {bad}", kind=kind)
+        return whole
 
     def _keyframe_plan(self, state, times, pos, kind, end_velocity=None):
         """Hermite through [switch state, keyframes]: the first tangent is the state's
         velocity, inner ones Catmull-Rom from the timed neighbours, the last zero.
         Untimed keyframes are timed by the limits (plan_times on the waypoints) and the
         segments that break a limit are stretched until the exact checker passes.
-        ``end_velocity`` (J,) (no jerk limits, several keyframes): the last tangent, then
-        a brake to rest beyond the last keyframe."""
+        ``end_velocity`` (J,) (several keyframes): the last tangent (with jerk limits the
+        velocity the last keyframe is passed at), then a brake to rest beyond it."""
         if len(pos) == 1 and times[0] is None:
             return self._goal_plan(state, pos[0], None, kind)
         if len(pos) == 1:
             return self._goal_plan(state, pos[0], times[0], kind)
         if self.jmax is not None:
-            return self._jerk_keyframe_plan(state, times, pos, kind)
+            return self._jerk_keyframe_plan(state, times, pos, kind, end_velocity)
         p = np.vstack([state.position[None], pos])
         free = [t is None for t in times]
         if any(free):
@@ -967,14 +973,18 @@ class LiveTrajectory:
         # (always within the limits from a state that can brake within them).
         return self._chain(state, pos, kind, end_velocity)
 
-    def _jerk_keyframe_plan(self, state, times, pos, kind):
+    def _jerk_keyframe_plan(self, state, times, pos, kind, end_velocity=None):
         """Jerk-limited through keyframes: the acceleration ramped to zero (as
         :func:`plan_to_goal_jerk`), then the jerk-limited plan of
         :func:`trajgen.timing.plan` through the keyframes starting at that speed; where a
         joint's velocity points away from its first keyframe (or the plan cannot keep the
         speed, or leaves a joint limit), brake to rest first and plan from rest.  Timed
         keyframes: their segments are slowed to reach them at their time; one that comes
-        too soon for the limits is refused."""
+        too soon for the limits is refused.  ``end_velocity`` (J,) rad/s: the last
+        keyframe is passed at it (zero acceleration), then each joint brakes to rest;
+        where a joint's end velocity points against its last step (or the last segment
+        cannot reach it one way), the plan stops at the keyframe before and Ruckig's
+        move to the last keyframe at that velocity (:meth:`_goal_plan`) follows."""
         J, names = self.J, self.joint_names
         a0 = np.asarray(state.acceleration, dtype=float)
         starts = []
@@ -995,23 +1005,53 @@ class LiveTrajectory:
         brake = plan_jerk_brake(state, self.amax, self.jmax, joint_names=names)
         starts.append((brake, brake(brake.t_end), np.zeros(J)))
         reason = "no jerk-limited plan through the keyframes from this state"
-        for lead, p1, v1 in starts:
+        moving = end_velocity is not None and np.any(end_velocity != 0.0)
+        # through every keyframe from each start first; with an end velocity that
+        # cannot be kept so, stopping at the keyframe before the last from each start
+        tries = [(start, True) for start in starts]
+        if moving:
+            tries += [(start, False) for start in starts]
+        for (lead, p1, v1), through in tries:
             t_lead = 0.0 if lead is None else lead.duration
-            plan = self._timed_through(p1, v1, pos, times, t_lead, kind)
+            if through:
+                plan = self._timed_through(p1, v1, pos, times, t_lead, kind,
+                                           end_velocity if moving else None)
+            else:
+                plan = self._through_then_goal(p1, v1, pos, times, t_lead, kind,
+                                               end_velocity)
             if plan is None:
                 continue
             traj = joined([lead, plan] if lead is not None else [plan], names, kind)
+            if moving:
+                traj = self._brake_after(traj, kind, "the last keyframe's velocity")
             bad = position_breach(traj, self.lower, self.upper)
             if not bad:
                 return traj
             reason = bad
         raise Refused(reason, kind=kind)
 
-    def _timed_through(self, p1, v1, pos, times, t_lead, kind):
+    def _through_then_goal(self, p1, v1, pos, times, t_lead, kind, end_velocity):
+        """The jerk-limited plan from p1 moving at v1 through the keyframes but the last,
+        to rest at the one before it, then Ruckig's jerk-limited move from there to the
+        last at ``end_velocity`` (its time, where given, the move's least duration);
+        None where the first part cannot keep the start speed."""
+        head = self._timed_through(p1, v1, pos[:-1], times[:-1], t_lead, kind)
+        if head is None:
+            return None
+        rest = State(head(head.t_end), np.zeros(self.J), np.zeros(self.J))
+        least = None if times[-1] is None else times[-1] - t_lead - head.duration
+        if least is not None and least <= 0.0:
+            raise Refused(f"keyframe {len(times) - 1} at {times[-1]:g} s is too soon for "
+                          "the jerk limit", kind=kind)
+        tail = self._goal_plan(rest, pos[-1], least, kind, velocity=end_velocity,
+                               brake_after=False)
+        return joined([head, tail], self.joint_names, kind)
+
+    def _timed_through(self, p1, v1, pos, times, t_lead, kind, end_velocity=None):
         """The jerk-limited plan from p1 moving at v1 (zero acceleration) through the
         keyframes, starting t_lead s after the switch, each timed keyframe reached at its
-        time (its segment slowed; refused if it is too soon); None where the start speed
-        cannot be kept."""
+        time (its segment slowed; refused if it is too soon), the last at rest or at
+        ``end_velocity`` (J,); None where the start (or end) speed cannot be kept."""
         p = np.vstack([p1[None], pos])
         keep = np.concatenate([[True], np.any(np.diff(p, axis=0) != 0.0, axis=1)])
         if not keep[1] and p.shape[0] == 2:
@@ -1025,7 +1065,8 @@ class LiveTrajectory:
         min_d = np.zeros(len(times))
         for _ in range(4):
             plan = plan_jerk_limited_from(p, v1, self.vmax, self.amax, self.jmax,
-                                          min_durations=min_d, joint_names=self.joint_names)
+                                          min_durations=min_d, end_velocity=end_velocity,
+                                          joint_names=self.joint_names)
             if plan is None:
                 return None
             at = plan.times[1:]

@@ -710,7 +710,7 @@ def _moves(p):
     return ad, sgn, free
 
 
-def _settle_speeds(free, safe, vmax, timed, start=None):
+def _settle_speeds(free, safe, vmax, timed, start=None, end=None):
     """Waypoint speeds (K, J): vmax at every free knot first; where ``timed(w)`` ->
     (T, profiles, bad (S, J)) finds a joint-segment that cannot meet its shared segment
     time one way, its knots not yet settled fall back to their safe speeds, and a pair
@@ -718,11 +718,13 @@ def _settle_speeds(free, safe, vmax, timed, start=None):
     or stops one more, and all-rest is always feasible, so this ends within 2 K J
     rounds.  start (J,): the first knot's
     speeds, kept unless its segment cannot meet them (then it goes to rest; the caller
-    sees that).  -> (w, T, profiles)."""
+    sees that); end (J,): the last knot's, likewise.  -> (w, T, profiles)."""
     K, J = free.shape
     w = np.where(free, vmax, 0.0)
     if start is not None:
         w[0] = start
+    if end is not None:
+        w[-1] = end
     settled = ~free
     for _ in range(2 * K * J + 1):
         T, profiles, bad = timed(w)
@@ -759,14 +761,17 @@ def _plan_hermite(p, vmax, amax, holds, hold, names):
 
 
 def _plan_jerk_limited(p, vmax, amax, jmax, holds, hold, names, start=None,
-                       min_durations=None):
+                       min_durations=None, end=None):
     """The Hermite planner's waypoint-speed loop with the S-curve profiles of
-    :mod:`trajgen.scurve` (zero acceleration at every waypoint).  start (J,): speeds at
-    the first waypoint (else rest); min_durations (S,): segments last at least that."""
+    :mod:`trajgen.scurve` (zero acceleration at every waypoint).  start, end (J,): speeds
+    at the first and last waypoints (else rest; None returned where a segment cannot
+    keep them); min_durations (S,): segments last at least that."""
     ad, sgn, free = _moves(p)
     safe = scurve.safe_speeds(ad, free, vmax, amax, jmax)
     if start is not None:
         safe[0] = start
+    if end is not None:
+        safe[-1] = end
     least = _MIN_STEP if min_durations is None else np.maximum(min_durations, _MIN_STEP)
 
     def timed(w):
@@ -775,8 +780,10 @@ def _plan_jerk_limited(p, vmax, amax, jmax, holds, hold, names, start=None,
         c0, vc, ok_sync = scurve.synchronise(ad, w[:-1], w[1:], T[:, None], vmax, amax,
                                              jmax)
         return T, (c0, vc), ~(ok & ok_sync)
-    w, T, (c0, vc) = _settle_speeds(free, safe, vmax, timed, start)
+    w, T, (c0, vc) = _settle_speeds(free, safe, vmax, timed, start, end)
     if start is not None and not np.array_equal(w[0], start):
+        return None
+    if end is not None and not np.array_equal(w[-1], end):
         return None
     starts = np.concatenate([[0.0], np.cumsum(T)])
     traj = scurve.to_cubic(p, sgn, ad, w, c0, vc, T, starts, amax, jmax, names)
@@ -786,21 +793,29 @@ def _plan_jerk_limited(p, vmax, amax, jmax, holds, hold, names, start=None,
 def plan_jerk_limited_from(positions: np.ndarray, start_velocity: np.ndarray,
                            vmax: np.ndarray, amax: np.ndarray, jmax: np.ndarray, *,
                            min_durations: np.ndarray | None = None,
+                           end_velocity: np.ndarray | None = None,
                            joint_names=None) -> TimingPlan | None:
     """The jerk-limited plan through waypoints (K, J) from a start moving at
-    ``start_velocity`` (J,) rad/s with zero acceleration (live motion), to rest at the
-    last; limits (J,) already validated.  min_durations (S,): each segment lasts at least
-    that (s).  None where a joint's start velocity points away from its first step (or
-    it moves but that step is zero) or the first segment cannot keep that speed: the
-    caller brakes to rest first.  Not proven here: the caller proves its whole plan."""
+    ``start_velocity`` (J,) rad/s with zero acceleration (live motion), to the last
+    waypoint at rest, or passing it at ``end_velocity`` (J,) rad/s with zero
+    acceleration; limits (J,) already validated.  min_durations (S,): each segment lasts
+    at least that (s).  None where a joint's start (end) velocity points away from its
+    first (last) step, or it moves but that step is zero, or the first (last) segment
+    cannot keep that speed: the caller plans otherwise (brakes to rest first; stops at
+    the waypoint before the last).  Not proven here: the caller proves its whole plan."""
     p = np.asarray(positions, dtype=float)
     v = np.asarray(start_velocity, dtype=float)
-    step = np.sign(p[1] - p[0])
-    if np.any((v != 0) & (np.sign(v) != step)) or np.any(np.abs(v) > vmax):
-        return None
+    ends = [(v, np.sign(p[1] - p[0]))]
+    if end_velocity is not None:
+        end_velocity = np.asarray(end_velocity, dtype=float)
+        ends.append((end_velocity, np.sign(p[-1] - p[-2])))
+    for vel, step in ends:
+        if np.any((vel != 0) & (np.sign(vel) != step)) or np.any(np.abs(vel) > vmax):
+            return None
     with np.errstate(all="ignore"):
         out = _plan_jerk_limited(p, vmax, amax, jmax, _hold_segments(p), DEFAULT_HOLD,
-                                 joint_names, start=np.abs(v), min_durations=min_durations)
+                                 joint_names, start=np.abs(v), min_durations=min_durations,
+                                 end=None if end_velocity is None else np.abs(end_velocity))
     if out is None:
         return None
     return TimingPlan(*out)
@@ -808,8 +823,9 @@ def plan_jerk_limited_from(positions: np.ndarray, start_velocity: np.ndarray,
 
 def _signed(w, sgn):
     """Waypoint velocities (K, J) from speeds: the sign of the motion through them."""
-    # A non-zero speed only sits between two segments moving the same way.
-    return w * np.vstack([sgn, np.zeros_like(sgn[:1])])
+    # A non-zero speed only sits between two segments moving the same way, or at the
+    # last waypoint in its segment's direction (an end velocity: else it is 0 there).
+    return w * np.vstack([sgn, sgn[-1:]])
 
 
 def _bang_bang(p, sgn, ad, w, vc, T, starts, amax, names, vmax=np.inf):

@@ -313,6 +313,10 @@ class PiecewisePolynomial:
     def segment_ends(self, derivative: int = 0) -> np.ndarray:
         """(S, J) value of each segment's polynomial (of a derivative) at its end,
         ``segment_values(segment_durations, derivative)``, computed once (read-only)."""
+        if type(derivative) is int:              # made already: no validation again
+            done = self._derived.get(("ends", derivative))
+            if done is not None:
+                return done
         derivative = as_derivative(derivative, self.ORDER - 1)
         key = ("ends", derivative)
         if key not in self._derived:
@@ -519,6 +523,10 @@ class PiecewisePolynomial:
         """Plane-major coefficients of a derivative, (ORDER - derivative, S, J),
         contiguous, so whole-trajectory arithmetic runs over contiguous (S, J) arrays.
         derivative: 0 .. ORDER - 1 (a quintic's go beyond jerk, for its jerk's extrema)."""
+        if type(derivative) is int:              # made already: no validation again
+            done = self._derived.get(("planes", derivative))
+            if done is not None:
+                return done
         derivative = as_derivative(derivative, self.ORDER - 1)
         key = ("planes", derivative)
         if key not in self._derived:

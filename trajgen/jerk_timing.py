@@ -182,14 +182,16 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
                          a_rows[k + 1]) for k in todo.tolist()]
         if plans:
             dur, phases, planned = zip(*plans)
-            T[todo] = dur
+            # every segment (the first round, mostly): slices, not gathers
+            at, nxt = ((slice(0, S), slice(1, None)) if todo.size == S
+                       else (todo, todo + 1))
+            T[at] = dur
             tt, jj = np.array(phases).transpose(2, 0, 1, 3)       # (n, J, 7) each
-            t[todo], jk[todo] = tt, jj
-            states, failed[todo] = _one_way_failures(d[todo], sgn[todo], v[todo], a[todo],
-                                                     v[todo + 1], a[todo + 1], tt, jj, vmax,
-                                                     amax)
+            t[at], jk[at] = tt, jj
+            states, failed[at] = _one_way_failures(d[at], sgn[at], v[at], a[at], v[nxt],
+                                                   a[nxt], tt, jj, vmax, amax)
             for whole, part in zip(bounds, states):
-                whole[todo] = part
+                whole[at] = part
             if not all(planned):
                 refused = todo[~np.array(planned)]
                 # Ruckig refused the segment (or braked first): the joints not at rest at

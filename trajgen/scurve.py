@@ -370,7 +370,7 @@ def piece_segments(knots: np.ndarray, starts: np.ndarray) -> tuple:
     midpoint times (N,) local to that segment."""
     t0k, mid = knots[:-1], 0.5 * (knots[:-1] + knots[1:])
     seg = np.searchsorted(starts, mid, side="right") - 1
-    np.clip(seg, 0, starts.size - 2, out=seg)
+    np.minimum(np.maximum(seg, 0, out=seg), starts.size - 2, out=seg)   # np.clip's values
     return seg, t0k - starts[seg], mid - starts[seg]
 
 

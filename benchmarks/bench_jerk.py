@@ -21,6 +21,13 @@ per joint of 5-10 x its acceleration limit (drawn once, fixed seed).
    jumps) and the exact waypoint-bracket check before it counts.
 
     python benchmarks/bench_jerk.py [--runs N] [--moves N] [--seed S]
+
+Measured (Ruckig 0.19.4, 2-CPU machine at load 3-5 from other jobs; six runs): rest to
+rest 1.000000 median and worst; through waypoints / Ruckig through rest 0.876, 0.855,
+0.854 at 5, 20, 100 (/ zero acceleration 0.927, 0.881, 0.881); compute at 5 waypoints /
+TOPP-RA median 0.125 wall (runs 0.099-0.147), 0.147 CPU (0.138-0.152): the 0.1 target
+missed; the code before the last tuning, in alternate runs, 0.130 wall and 0.151 CPU.
+At 20 and 100 waypoints 0.05 x and 0.02 x.
 """
 
 from __future__ import annotations

@@ -1017,8 +1017,11 @@ class LiveTrajectory:
                 plan = self._timed_through(p1, v1, pos, times, t_lead, kind,
                                            end_velocity if moving else None)
             else:
-                plan = self._through_then_goal(p1, v1, pos, times, t_lead, kind,
-                                               end_velocity)
+                try:
+                    plan = self._through_then_goal(p1, v1, pos, times, t_lead, kind,
+                                                   end_velocity)
+                except Refused as e:             # from this start: the next may do
+                    plan, reason = None, e.reason
             if plan is None:
                 continue
             traj = joined([lead, plan] if lead is not None else [plan], names, kind)

@@ -30,6 +30,8 @@ of :mod:`trajgen.scurve` where this returns None.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
@@ -83,6 +85,20 @@ class _SegmentPlanner:
         profiles = self.out.profiles[0]
         planned = not any(pr.brake.duration for pr in profiles)
         return self.out.duration, [(pr.t, pr.j) for pr in profiles], planned
+
+
+_PLANNERS = threading.local()
+
+
+def _planner(J, vmax, amax, jmax, least):
+    """The :class:`_SegmentPlanner` for these limits, kept per thread for the next plan
+    under the same limits (a live session plans many): building Ruckig's instance and
+    setting its limits costs as much as a plan."""
+    key = (J, vmax.tobytes(), amax.tobytes(), jmax.tobytes(), float(least))
+    kept = getattr(_PLANNERS, "kept", None)
+    if kept is None or kept[0] != key:
+        kept = _PLANNERS.kept = (key, _SegmentPlanner(J, vmax, amax, jmax, least))
+    return kept[1]
 
 
 def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
@@ -151,7 +167,7 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
     sgn = np.sign(d)
     v_start, a_start, movable = _starting_states(p, d, sgn, vmax, amax, jmax, rest)
     scale = np.ones((K, J))
-    planner = _SegmentPlanner(J, vmax, amax, jmax, least)
+    planner = _planner(J, vmax, amax, jmax, least)
     p_rows = p.tolist()
     T = np.where(holds, hold, 0.0)
     t = np.zeros((S, J, _PHASES))
@@ -166,14 +182,16 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
                          a_rows[k + 1]) for k in todo.tolist()]
         if plans:
             dur, phases, planned = zip(*plans)
-            T[todo] = dur
+            # every segment (the first round, mostly): slices, not gathers
+            at, nxt = ((slice(0, S), slice(1, None)) if todo.size == S
+                       else (todo, todo + 1))
+            T[at] = dur
             tt, jj = np.array(phases).transpose(2, 0, 1, 3)       # (n, J, 7) each
-            t[todo], jk[todo] = tt, jj
-            states, failed[todo] = _one_way_failures(d[todo], sgn[todo], v[todo], a[todo],
-                                                     v[todo + 1], a[todo + 1], tt, jj, vmax,
-                                                     amax)
+            t[at], jk[at] = tt, jj
+            states, failed[at] = _one_way_failures(d[at], sgn[at], v[at], a[at], v[nxt],
+                                                   a[nxt], tt, jj, vmax, amax)
             for whole, part in zip(bounds, states):
-                whole[todo] = part
+                whole[at] = part
             if not all(planned):
                 refused = todo[~np.array(planned)]
                 # Ruckig refused the segment (or braked first): the joints not at rest at

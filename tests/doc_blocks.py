@@ -20,6 +20,9 @@ kind of block is held to (tests/test_docs.py, tests/test_readme.py):
   in ``configs/motions/`` and passes the gate clean.
 - ``xml``: parsed.  ``c``: compiled and run by tests/test_live_cli.py.
 - ``text``: marker ``output-of: COMMAND``: what COMMAND prints, exactly.
+  Marker ``sample``: an illustration (a formula, a line a fault or a run prints
+  with values of its own), shown, not run.  Marker ``layout``: the module layout of
+  how-it-works.md, whose file names must exist.
 """
 
 from __future__ import annotations

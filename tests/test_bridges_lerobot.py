@@ -87,17 +87,19 @@ def test_the_normalisations_are_undone_as_lerobots_motor_bus_computes_them():
 def test_import_fits_within_the_tolerance_and_gates_the_file(tmp_path, capsys):
     out = tmp_path / "ep1.toml"
     rc = main(["dataset", "import", str(FIXTURE), "--episode", "1", "--robot", str(KOCH_ROBOT),
-               "--calibration", str(CAL), "-o", str(out), "--fit-tolerance", "0.005", "--json"])
+               "--calibration", str(CAL), "-o", str(out), "--fit-tolerance", "0.01", "--json"])
     result = json.loads(capsys.readouterr().out)
+    # 0.01 rad: finer fits of this slow sine put more keyframes, whose tangents take the
+    # curve past the koch's lowered acceleration limits (identify): the gate would refuse
     assert rc == 0 and result["ok"] and result["frames"] == 60
-    assert 2 <= result["keyframes"] < 60 and result["fit_error"] <= 0.005
+    assert 2 <= result["keyframes"] < 60 and result["fit_error"] <= 0.01
     motion = load_motion(out)
     assert pass_gate(motion).refusal is None
     ds = lerobot.open_dataset(FIXTURE)
     t, v = lerobot.episode_values(ds, 1, "action")
     q = lerobot.to_radians(v, ds.names("action"), motion.robot, "range_m100_100",
                            lerobot.load_calibration(CAL))
-    assert np.abs(motion.trajectory(t) - q).max() <= 0.005 + 1e-9
+    assert np.abs(motion.trajectory(t) - q).max() <= 0.01 + 1e-9
 
 
 def test_check_names_the_episode_that_breaks_a_limit_with_its_times(tmp_path, capsys):

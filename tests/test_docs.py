@@ -47,7 +47,10 @@ def _kind(block: Block) -> str:
     return block.lang
 
 
-SH = [pytest.param(b, id=b.id) for b in _all_blocks() if _kind(b) == "run"]
+# A block that talks to an emulated bus keeps wall-clock time at the port (the SDK's
+# timeouts, the emulator's start): it runs while no other test does (tests/conftest.py).
+SH = [pytest.param(b, id=b.id, marks=[pytest.mark.realtime] if "emulate" in b.text else [])
+      for b in _all_blocks() if _kind(b) == "run"]
 PARSED = [pytest.param(b, id=b.id) for b in _all_blocks() if _kind(b) == "parse"]
 
 
@@ -56,7 +59,7 @@ def test_every_block_is_of_a_kind_the_tests_run():
              "generated", "tour", "json"}
     for block in _all_blocks():
         assert _kind(block) in known, f"{block.id}: ```{block.lang} is run by no test"
-        if _kind(block) == "text" and block.marker != "layout":
+        if _kind(block) == "text" and block.marker not in ("layout", "sample"):
             assert block.marker.startswith("output-of: "), block.id
         if block.lang == "c":
             assert block.page == DOCS / "live.md", block.id
@@ -153,7 +156,7 @@ def test_the_layout_names_modules_that_exist():
 
 
 @pytest.mark.parametrize("block", [pytest.param(b, id=b.id) for b in _all_blocks()
-                                   if _kind(b) == "text" and b.marker != "layout"])
+                                   if _kind(b) == "text" and b.marker not in ("layout", "sample")])
 def test_each_output_block_is_what_its_command_prints(block):
     command = block.marker.removeprefix("output-of: ")
     done = subprocess.run(["bash", "-c", command], cwd=ROOT, capture_output=True, text=True,

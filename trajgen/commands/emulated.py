@@ -27,7 +27,7 @@ import threading
 import time
 from pathlib import Path
 
-from trajgen.errors import BackendError, InputError
+from trajgen.errors import BackendError, InputError, TrajgenError
 
 #: how long the emulator may take to print its pty paths (imports, MuJoCo, a loaded CPU)
 START_TIMEOUT_S = 60.0
@@ -273,6 +273,23 @@ def start(args: argparse.Namespace, robot, clock: str | None, rate_hz: float,
     made["emulator"] = child
     options["port"] = child.start()
     options.setdefault("watchdog_ms", str(EMULATED_WATCHDOG_MS))
+
+
+def open_backend(args: argparse.Namespace, cls, robot, rate_hz: float, options: dict,
+                 made: dict, **kwargs):
+    """A command's backend, not yet opened: with --emulate the robot's emulator started
+    first (:func:`start`), then ``cls(robot, rate_hz=..., clock=args.clock, **kwargs,
+    **options)``, an error in an option raised at the flag that set it.  Both land in
+    ``made`` ("emulator", "backend") for the command's way out."""
+    from trajgen.commands.arguments import named_by_flag
+
+    start(args, robot, args.clock or cls.clocks[0], rate_hz, options, made)
+    try:
+        backend = cls(robot, rate_hz=rate_hz, clock=args.clock, **kwargs, **options)
+    except TrajgenError as exc:
+        raise named_by_flag(exc, options) from None
+    made["backend"] = backend
+    return backend
 
 
 def stop(made: dict) -> None:

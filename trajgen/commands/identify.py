@@ -249,13 +249,8 @@ def _run(args: argparse.Namespace, stop: StopSignals, made: dict) -> int:
         pose = check_pose(robot, np.array(pose))
     _confirm(args, robot, amplitudes(robot, envelope.fraction))
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
-    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
-    try:
-        backend = cls(robot, rate_hz=rate, clock=args.clock, stop_policy=args.stop_policy,
-                      **options)
-    except TrajgenError as exc:
-        raise named_by_flag(exc, options) from None
-    made["backend"] = backend
+    backend = emulated.open_backend(args, cls, robot, rate, options, made,
+                                    stop_policy=args.stop_policy)
     announce = None if args.quiet or args.json else (
         lambda line: print(f"trajgen: {line}", file=sys.stderr))
     try:

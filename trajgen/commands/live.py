@@ -648,12 +648,8 @@ def _live(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
 
         check_plot_path(outputs["--plot"], "--plot")
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
-    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
-    try:
-        backend = cls(robot, rate_hz=rate, clock=args.clock, stop_policy=args.stop_policy,
-                      **options)
-    except TrajgenError as exc:
-        raise named_by_flag(exc, options) from None
+    backend = emulated.open_backend(args, cls, robot, rate, options, made,
+                                    stop_policy=args.stop_policy)
     server = _listener(args)
     bound = None if args.socket is None else os.stat(args.socket).st_ino
     try:

@@ -357,13 +357,8 @@ def _run(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
                        tool=motion.tool is not None)
     rate = float(args.rate if args.rate is not None else robot.rate_hz)
     check_bounds(motion, rate_hz=rate)        # its duration and ticks at this rate
-    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
-    try:
-        backend = cls(robot, rate_hz=rate, clock=args.clock, stop_policy=args.stop_policy,
-                      **options)
-    except TrajgenError as exc:
-        raise named_by_flag(exc, options) from None
-    made["backend"] = backend
+    backend = emulated.open_backend(args, cls, robot, rate, options, made,
+                                    stop_policy=args.stop_policy)
     budget = _warn_above_bus_budget(backend, rate)
 
     gated = pass_gate(motion, policy, rate_hz=rate)   # a retimed curve is bounded too

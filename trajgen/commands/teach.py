@@ -43,7 +43,7 @@ from trajgen.bounds import check_rate
 from trajgen.commands.arguments import (add_fit_tolerance_argument, add_latency_argument,
                                         add_option_argument, add_robot_arguments,
                                         fit_tolerance_from_args,
-                                        backend_options, named_by_flag, robot_from_args)
+                                        backend_options, robot_from_args)
 from trajgen.commands import emulated
 from trajgen.commands.inputs import command_inputs
 from trajgen.commands.outputs import check_outputs
@@ -262,12 +262,7 @@ def _teach(args: argparse.Namespace, signals: StopSignals, made: dict) -> int:
     if str(options.get("read_every", "1")).strip() != "1":
         raise InputError("teach reads every tick", key="--option read_every",
                          value=options["read_every"], expected="1 (the default)")
-    emulated.start(args, robot, args.clock or cls.clocks[0], rate, options, made)
-    try:
-        backend = cls(robot, rate_hz=rate, clock=args.clock, **options)
-    except TrajgenError as exc:
-        raise named_by_flag(exc, options) from None
-    made["backend"] = backend
+    backend = emulated.open_backend(args, cls, robot, rate, options, made)
     names = [robot.joint_names[i] for i in taught]
     # the open runs to its end, so every servo it touched gets its torque back through
     # the hold; a second signal abandons it (a bus that waits out every ping)

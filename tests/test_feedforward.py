@@ -77,6 +77,47 @@ def test_the_ff_share_is_the_velocity_actuators_gear_times_the_clipped_velocity(
     np.testing.assert_allclose(dyn.ff_share([[2.0], [-30.0]]), [[2.0 * B], [-10.0 * B]])
 
 
+def test_the_inverse_dynamics_leaves_the_backends_model_alone_and_serves_two_threads():
+    """A live session asks for torques on its planning thread and its streaming thread
+    while the backend steps the same model: the inverse dynamics works on a copy of its
+    own (contacts off there, not in the physics) with one MjData per thread.  Sharing
+    them crashed mj_makeConstraint (nefc under-allocation) and could leave the
+    physics' contacts off."""
+    import threading
+
+    robot = load_robot(WX250S)
+    model = mujoco.MjModel.from_xml_path(str(robot.mjcf))
+    flags = model.opt.disableflags
+    dyn = InverseDynamics(model, JointMap(model, robot.mjcf_joint_names))
+    rng = np.random.default_rng(7)
+    q = rng.uniform(-0.5, 0.5, (200, 6))
+    v, a = rng.uniform(-2, 2, (200, 6)), rng.uniform(-5, 5, (200, 6))
+    want = dyn.torque(q, v, a)
+    data = mujoco.MjData(model)
+    results, errors = {}, []
+
+    def ask(name):
+        try:
+            for _ in range(20):
+                results[name] = dyn.torque(q, v, a)
+        except Exception as exc:          # noqa: BLE001 - the failure is the finding
+            errors.append(exc)
+
+    def step():
+        for _ in range(2000):
+            mujoco.mj_step(model, data)
+
+    threads = [threading.Thread(target=ask, args=(n,)) for n in "ab"]
+    threads.append(threading.Thread(target=step))
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [] and model.opt.disableflags == flags
+    for got in results.values():
+        np.testing.assert_array_equal(got, want)
+
+
 def test_the_mujoco_law_makes_the_actuator_give_the_share_on_the_plan():
     """The setpoint offset from gain, bias and gear: MuJoCo's own actuator force at
     ctrl = gear (q + offset), with the joint at q moving at v, is the share asked for."""

@@ -35,7 +35,9 @@ Bounds, checked at every tick to be sent before anything moves
 
 from __future__ import annotations
 
+import copy
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,14 +84,17 @@ class InverseDynamics:
         mujoco = _mujoco()
         from trajgen.backends.mujoco.model import reset_to_keyframe
 
-        self.model = model
+        # A copy of its own, contacts off for good: the plan's torque is the arm's own, not
+        # a push into the table (a pose in contact gives thousands of N m).  The model it
+        # is given may be the one a backend steps on another thread: toggling that model's
+        # flags or sharing one MjData raced with it (a live session crashed in
+        # mj_makeConstraint, and the physics could lose its contacts).
+        self.model = copy.copy(model)
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self.map = joint_map
-        self.data = mujoco.MjData(model)
-        reset_to_keyframe(model, self.data, joint_map.keyframe)
-        self.data.qvel[:] = 0.0
-        self.data.qacc[:] = 0.0
+        self._mujoco, self._reset = mujoco, reset_to_keyframe
+        self._local = threading.local()      # one MjData per thread that asks
         self._inverse = mujoco.mj_inverse
-        self._no_contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         J = len(joint_map.names)
         self.ff_gear = np.zeros(J)
         self.ff_ctrlrange = np.tile([-np.inf, np.inf], (J, 1))
@@ -102,6 +107,17 @@ class InverseDynamics:
                 self.ff_ctrlrange[j] = model.actuator_ctrlrange[a]
         self.ff_lo, self.ff_hi = self.ff_ctrlrange[:, 0].copy(), self.ff_ctrlrange[:, 1].copy()
 
+    @property
+    def data(self):
+        """This thread's ``MjData`` (the undriven joints at the keyframe, at rest)."""
+        d = getattr(self._local, "data", None)
+        if d is None:
+            d = self._local.data = self._mujoco.MjData(self.model)
+            self._reset(self.model, d, self.map.keyframe)
+            d.qvel[:] = 0.0
+            d.qacc[:] = 0.0
+        return d
+
     def torque(self, q, v, a) -> np.ndarray:
         """The joint torque (N, J) N m (N for a slide) the motion needs at the rows of
         positions q, velocities v, accelerations a (N, J) rad, rad/s, rad/s^2: MuJoCo's
@@ -110,19 +126,12 @@ class InverseDynamics:
         q, v, a = (np.atleast_2d(np.asarray(x, dtype=float)) for x in (q, v, a))
         m, d, jm = self.model, self.data, self.map
         out = np.empty(q.shape)
-        # contacts off: the plan's torque is the arm's own, not a push into the table (a
-        # pose in contact gives contact forces of thousands of N m); restored after
-        flags = m.opt.disableflags
-        m.opt.disableflags = flags | self._no_contact
-        try:
-            for i in range(len(q)):
-                d.qpos[jm.qpos] = q[i]
-                d.qvel[jm.dof] = v[i]
-                d.qacc[jm.dof] = a[i]
-                self._inverse(m, d)
-                out[i] = d.qfrc_inverse[jm.dof]
-        finally:
-            m.opt.disableflags = flags
+        for i in range(len(q)):
+            d.qpos[jm.qpos] = q[i]
+            d.qvel[jm.dof] = v[i]
+            d.qacc[jm.dof] = a[i]
+            self._inverse(m, d)
+            out[i] = d.qfrc_inverse[jm.dof]
         return out
 
     def torque_one(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -131,12 +140,7 @@ class InverseDynamics:
         d.qpos[jm.qpos] = q
         d.qvel[jm.dof] = v
         d.qacc[jm.dof] = a
-        flags = m.opt.disableflags
-        m.opt.disableflags = flags | self._no_contact
-        try:
-            self._inverse(m, d)
-        finally:
-            m.opt.disableflags = flags
+        self._inverse(m, d)
         return d.qfrc_inverse[jm.dof].copy()
 
     def ff_share(self, v) -> np.ndarray:

@@ -52,6 +52,12 @@ by other jobs (per-session late+skipped, without / planning process / here):
   us (a command's 0.5 ms of Python met the stream's wake-up and the stream waited for the
   interpreter lock); without the ceiling 17 / 134 (a command preempted holding the lock).
 
+Last run, quiet machine (load 1.3 + the burner), with the feed-forward's inverse dynamics
+on a model and MjData of its own (sharing them crashed this benchmark's moving variant):
+without / process / here / moving 205 / 188 / 613 / 64 (medians 23 / 8 / 88 / 3), so the
+raw figure is met; outside the 6 stalls 168 / 188, not met there this time (one session
+with planning had 164); lateness p99 473 / 279 us; 601 plans, all in the planning process.
+
 So, outside the CPUs' stalls, late+skipped with planning <= without: met in all 3 runs.
 The raw totals are not: the CPUs' stalls (~100 ms, 50 ticks each, 0-3 a session at
 random, planning or not) decide them, and no priority inside the machine avoids them

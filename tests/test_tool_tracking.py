@@ -15,7 +15,6 @@ tracking tolerance (10 mm, 5 deg): without feed-forward (issue 20 item 1) the ar
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import io
 import json
 import math
@@ -386,12 +385,9 @@ def test_the_default_tracking_tolerance_is_10_mm_and_5_deg(tmp_path):
 
 # ------------------------------------------------------- the shipped tool motions
 SHIPPED = ["vx300s_tool_line", "vx300s_tool_circle", "wx250s_tool_arc", "wx250s_tool_pick"]
-FEEDFORWARD = importlib.util.find_spec("trajgen.feedforward") is not None
 
 
-@pytest.mark.xfail(not FEEDFORWARD, strict=True, raises=AssertionError,
-                   reason="without feed-forward (issue 20 item 1) the arm sags 20-26 mm "
-                          "from the commanded tool: beyond the default 10 mm")
+# with the feed-forward on (the default); without it the arm sags 20-26 mm, past 10 mm
 @pytest.mark.parametrize("name", SHIPPED)
 def test_the_shipped_tool_motions_track_within_the_default_tolerance(name, tmp_path, capsys):
     code = main(["run", str(MOTIONS / f"{name}.toml"), "--json", "--quiet", "--no-plot",

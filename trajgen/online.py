@@ -309,16 +309,22 @@ def least_time(state, goal: ArrayLike, max_velocity: ArrayLike,
                             synchronization=_sync(synchronization)).duration)
 
 
+def _limits(J: int, max_velocity, max_acceleration, max_jerk) -> tuple:
+    """Validated per-joint (vmax, amax, jmax or None), each (J,) rad/s, rad/s^2, rad/s^3."""
+    vmax = per_joint_limit(max_velocity, J, "max_velocity", "rad/s")
+    amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
+    jmax = None if max_jerk is None else per_joint_limit(max_jerk, J, "max_jerk",
+                                                         "rad/s^3")
+    return vmax, amax, jmax
+
+
 def _goal_arguments(state, goal, max_velocity, max_acceleration, max_jerk,
                     target_velocity, target_acceleration):
     """Validated (goal, p0, v0, a0, vmax, amax, jmax or None, vf, af), each (J,)."""
     g = real_array(goal, "goal").reshape(-1)
     J = g.size
     p0, v0, a0 = _state_arrays(state, J, acceleration=True)
-    vmax = per_joint_limit(max_velocity, J, "max_velocity", "rad/s")
-    amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
-    jmax = None if max_jerk is None else per_joint_limit(max_jerk, J, "max_jerk",
-                                                         "rad/s^3")
+    vmax, amax, jmax = _limits(J, max_velocity, max_acceleration, max_jerk)
     vf = _target(target_velocity, J, "target_velocity", vmax, "rad/s")
     af = _target(target_acceleration, J, "target_acceleration", amax, "rad/s^2")
     if jmax is None and np.any(af != 0.0):
@@ -464,10 +470,7 @@ def plan_to_velocity(state, velocity: ArrayLike, max_velocity: ArrayLike,
     v_t = real_array(velocity, "velocities").reshape(-1)
     J = v_t.size
     p0, v0, a0 = _state_arrays(state, J, acceleration=True)
-    vmax = per_joint_limit(max_velocity, J, "max_velocity", "rad/s")
-    amax = per_joint_limit(max_acceleration, J, "max_acceleration", "rad/s^2")
-    jmax = None if max_jerk is None else per_joint_limit(max_jerk, J, "max_jerk",
-                                                         "rad/s^3")
+    vmax, amax, jmax = _limits(J, max_velocity, max_acceleration, max_jerk)
     vf = _target(v_t, J, "velocities", vmax, "rad/s")
     af = _target(acceleration, J, "accelerations", amax, "rad/s^2")
     if jmax is None and np.any(af != 0.0):

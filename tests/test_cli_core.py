@@ -14,16 +14,24 @@ from trajgen.cli import main
 from trajgen.motion import load_motion
 from trajgen.robot import load_robot
 
+from cli_inprocess import run_trajgen
+
 ROOT = Path(__file__).resolve().parents[1]
 MOTIONS = ROOT / "configs" / "motions"
 ROBOT = ROOT / "configs" / "robots" / "wx250s.toml"
 
 
-def run_cli(*args):
+def run_process(*args):
     """The real console entry point in a subprocess: exit code, stdout, stderr."""
     proc = subprocess.run([sys.executable, "-m", "trajgen", *map(str, args)],
                           capture_output=True, text=True, cwd=ROOT, timeout=120)
     return proc.returncode, proc.stdout, proc.stderr
+
+
+#: the same command in this process (tests/cli_inprocess.py): what a command prints and
+#: its exit code do not need a fresh interpreter; the console entry point's own tests
+#: (an argparse error, --version) keep one
+run_cli = run_trajgen
 
 
 def test_robot_config_is_the_widowx_250():
@@ -459,7 +467,8 @@ def test_argparse_errors_are_one_line_naming_the_verb(argv, prog, words, capsys)
 
 
 def test_argparse_error_through_the_console_entry_point():
-    code, out, err = run_cli("run", WAVE, "--rate", "abc")
+    """In a fresh process (``python -m trajgen``): the console entry's exit status."""
+    code, out, err = run_process("run", WAVE, "--rate", "abc")
     assert code == 2 and out == ""
     assert err == ("trajgen run: error: argument --rate: invalid float value: 'abc' "
                    "(see trajgen run --help)\n")
@@ -474,7 +483,8 @@ def test_help_is_still_the_full_usage(capsys):
 
 
 def test_version():
-    code, out, _ = run_cli("--version")
+    """In a fresh process, as a user asks it."""
+    code, out, _ = run_process("--version")
     assert code == 0 and out == f"trajgen {tg.__version__}\n"
 
 

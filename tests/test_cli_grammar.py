@@ -12,6 +12,8 @@ import pytest
 
 from trajgen.cli import build_parser
 
+from cli_inprocess import run_trajgen
+
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = ROOT / "configs" / "robots" / "wx250s.toml"
 MOTION = ROOT / "configs" / "motions" / "wave_hello.toml"
@@ -21,7 +23,12 @@ _NO_VALUE = (argparse._HelpAction, argparse._VersionAction, argparse._StoreTrueA
              argparse._StoreFalseAction, argparse._StoreConstAction, argparse._CountAction)
 
 
-def run_cli(*args, timeout=120):
+def run_cli(*args, timeout=None):
+    """trajgen in this process (tests/cli_inprocess.py): exit code, stdout, stderr."""
+    return run_trajgen(*args)
+
+
+def run_process(*args, timeout=120):
     """The real console entry point in a subprocess: exit code, stdout, stderr."""
     proc = subprocess.run([sys.executable, "-m", "trajgen", *map(str, args)],
                           capture_output=True, text=True, cwd=ROOT, timeout=timeout)
@@ -283,14 +290,14 @@ def test_emulate_return_delay_in_register_units_still_works_with_a_deprecation_l
     (["--return-delay-us", "-2"], ["--return-delay-us = -2"]),
 ])
 def test_bad_return_delays_are_one_line_exit_2(flags, words):
-    code, out, err = run_cli("emulate", "--robot", ROBOT, *flags, timeout=60)
+    code, out, err = run_cli("emulate", "--robot", ROBOT, *flags)
     assert code == 2 and out == ""          # no pty printed: nothing served
     assert err.count("\n") == 1
     assert all(w in err for w in words), err
 
 
 def test_an_old_return_delay_out_of_range_keeps_its_exit_code_and_says_both():
-    code, out, err = run_cli("emulate", "--robot", ROBOT, "--return-delay", "255", timeout=60)
+    code, out, err = run_cli("emulate", "--robot", ROBOT, "--return-delay", "255")
     assert code == 2 and out == ""
     warning, error = err.splitlines(keepends=True)
     assert warning == RETURN_DELAY_DEPRECATED.format(us=510)
@@ -298,7 +305,8 @@ def test_an_old_return_delay_out_of_range_keeps_its_exit_code_and_says_both():
 
 
 def _run_emulated(*extra, tmp_path):
-    return run_cli("run", MOTION, "--emulate", "--clock", "lockstep", "--no-plot", "--quiet",
+    """``run --emulate``: trajgen starts its emulator as a child, so a process of its own."""
+    return run_process("run", MOTION, "--emulate", "--clock", "lockstep", "--no-plot", "--quiet",
                    "--log", tmp_path / "run.csv", "--json", *extra)
 
 
@@ -429,10 +437,9 @@ def test_dataset_import_with_the_old_fit_spelling_still_imports_and_says_so(tmp_
 
 # --- row 6: plot has a default output, as run has ---------------------------------------
 
-def _in(cwd, *args, timeout=120):
-    proc = subprocess.run([sys.executable, "-m", "trajgen", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=timeout)
-    return proc.returncode, proc.stdout, proc.stderr
+def _in(cwd, *args):
+    """trajgen in this process with ``cwd`` as its working folder."""
+    return run_trajgen(*args, cwd=cwd)
 
 
 def test_plot_without_o_writes_out_motion_png(tmp_path):

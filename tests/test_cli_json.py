@@ -10,11 +10,20 @@ from pathlib import Path
 
 import pytest
 
+from cli_inprocess import run_trajgen
+
 ROOT = Path(__file__).resolve().parents[1]
 MOTIONS = ROOT / "configs" / "motions"
 
 
 def run_cli(*args, cwd=ROOT):
+    """trajgen in this process (tests/cli_inprocess.py): exit code, stdout, stderr."""
+    return run_trajgen(*args, cwd=cwd)
+
+
+def run_process(*args, cwd=ROOT):
+    """The console entry point in a fresh process: what reaches the real stdout (fd 1,
+    C writes included) and the exit status."""
     proc = subprocess.run([sys.executable, "-m", "trajgen", *map(str, args)],
                           capture_output=True, text=True, cwd=cwd, timeout=300)
     return proc.returncode, proc.stdout, proc.stderr
@@ -71,10 +80,12 @@ def test_run_refused_prints_the_refusal_with_its_violations(tmp_path):
 
 
 def test_run_bad_input_prints_one_error_object(tmp_path):
+    """The argparse error in a fresh process (one representative of the process's own
+    stdout); the other outcomes in this one."""
     code, out, err = run_cli("run", MOTIONS / "wave_hello.toml", "--json", "--rate", "-5",
                              "--log", tmp_path / "run.csv")
     data = one_object(out)
     assert code == 2 and data["exit_code"] == 2 and "--rate" in data["error"]
     assert err.count("\n") == 1
-    code, out, _ = run_cli("run", MOTIONS / "wave_hello.toml", "--json", "--bogus")
+    code, out, _ = run_process("run", MOTIONS / "wave_hello.toml", "--json", "--bogus")
     assert code == 2 and "unrecognized arguments" in one_object(out)["error"]

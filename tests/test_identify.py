@@ -26,6 +26,7 @@ from trajgen.errors import ConfigError
 from trajgen.identify import ArmModel, Envelope, identify, inertia_fit, trials
 from trajgen.robot import load_robot
 
+from cli_inprocess import run_trajgen
 from test_dynamixel_cli import WATCHDOG, emulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -190,9 +191,16 @@ def _trajgen(*args, **kwargs):
                           env=ENV, capture_output=True, text=True, timeout=600, **kwargs)
 
 
+def _in_process(*args):
+    """``trajgen ARGS`` in this process (tests/cli_inprocess.py), answered as
+    :func:`_trajgen` is: returncode, stdout, stderr."""
+    code, out, err = run_trajgen(*args)
+    return subprocess.CompletedProcess(["trajgen", *map(str, args)], code, out, err)
+
+
 def test_cli_writes_a_config_load_robot_reads(tmp_path):
     out_path = tmp_path / "sub" / "wx250s_identified.toml"
-    out = _trajgen("identify", WX, "--joints", "waist,shoulder,wrist_rotate", "-o", out_path,
+    out = _in_process("identify", WX, "--joints", "waist,shoulder,wrist_rotate", "-o", out_path,
                    "--json")
     assert out.returncode == 0, out.stderr
     body = json.loads(out.stdout)
@@ -214,7 +222,7 @@ def test_cli_writes_a_config_load_robot_reads(tmp_path):
     untouched = robot.joints[robot.joint_names.index("elbow")]
     assert untouched.stiffness is None
     # and the human table
-    table = _trajgen("identify", WX, "--joints", "waist", "--levels", "0.25", "--quiet")
+    table = _in_process("identify", WX, "--joints", "waist", "--levels", "0.25", "--quiet")
     assert table.returncode == 0, table.stderr
     assert re.search(r"^waist\s+2\d\.\d+\s+21\.1\s+inertia", table.stdout, re.M)
 
@@ -235,8 +243,8 @@ def test_cli_writes_a_config_load_robot_reads(tmp_path):
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_moves(flags, key, tmp_path):
     # on a bus that does not exist: the bad input is named before any port is opened
-    out = _trajgen("identify", WX, "--backend", "dynamixel", "--port",
-                   tmp_path / "no-such-tty", "--yes", *flags)
+    out = _in_process("identify", WX, "--backend", "dynamixel", "--port",
+                      tmp_path / "no-such-tty", "--yes", *flags)
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in out.stderr, lines
@@ -251,7 +259,7 @@ def test_bad_robot_config_and_stiffness_key(tmp_path):
                                               f"stiffness = {value}\n", 1))
         with pytest.raises(ConfigError, match=r"joints\[0\]\.stiffness"):
             load_robot(bad)
-        out = _trajgen("identify", bad, "--json")
+        out = _in_process("identify", bad, "--json")
         assert out.returncode == 2 and "joints[0].stiffness" in out.stderr
         assert json.loads(out.stdout)["exit_code"] == 2
     good = tmp_path / "good.toml"

@@ -179,10 +179,12 @@ def test_bezier_tool_motion_mutation(sandbox, tmp_path, row, verb):
 
 
 def test_the_valid_tool_motion_runs(sandbox, tmp_path):
-    """The corpus's base document is clean: check exits 0 and run streams it (exit 0)."""
+    """The corpus's base document is clean: check exits 0 and run streams it (exit 0).
+    The run without its figures (the tool motion's plots are test_tool_space's; here they
+    were most of the case's time, past its 30 s limit on a loaded machine)."""
     motion, cwd = _case(tmp_path, tool_doc())
     for verb in ("check-json", "run-json"):
-        argv = _argv(verb, motion, cwd)
+        argv = _argv(verb, motion, cwd) + (["--no-plot"] if verb == "run-json" else [])
         answer = sandbox.cli(argv, cwd, timeout=ANY_TIMEOUT)
         assert_clean(argv, answer)
         assert answer["rc"] == 0, describe(argv, answer)

@@ -17,11 +17,12 @@ import pytest
 
 import trajgen
 from trajgen.bounds import MAX_DURATION_S, MAX_SEGMENTS
-from trajgen.cli import main
 from trajgen.errors import BackendError, ConfigError, InputError, TrajgenError
 from trajgen.gate import MAX_TOLERANCE, Policy, check_motion, pass_gate
 from trajgen.motion import load_motion
 from trajgen.robot import SERVO_TICK_LIMIT, Robot, load_robot
+
+from cli_inprocess import run_trajgen
 
 ROOT = Path(__file__).resolve().parents[1]
 MOTIONS = ROOT / "configs" / "motions"
@@ -57,10 +58,10 @@ def robot_file(tmp_path, old, new, name="r.toml"):
 
 
 def cli(*args, capsys):
-    """trajgen in process: (exit code, stdout, stderr)."""
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    """trajgen in process (tests/cli_inprocess.py, in the current folder): (exit code,
+    stdout, stderr)."""
+    capsys.readouterr()
+    return run_trajgen(*args, cwd=None)
 
 
 def one_line_error(code, err, *needles):

@@ -221,8 +221,7 @@ def test_the_live_summary_has_every_key_of_run_json(tmp_path, capsys):
         {"cmd": "wait", "ticks": 300})) + "\n"
     proc = subprocess.run([sys.executable, "-m", "trajgen", "live",
                            str(ROOT / "configs" / "robots" / "wx250s.toml"), "--clock",
-                           "lockstep", "--log", str(tmp_path / "live.csv"), "--plot",
-                           str(tmp_path / "live.png")],
+                           "lockstep", "--log", str(tmp_path / "live.csv")],
                           input=lines, capture_output=True, text=True, cwd=ROOT, env=env,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr

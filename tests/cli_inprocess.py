@@ -12,7 +12,7 @@ work.  Use a subprocess instead where the process is the point: signals, stdin o
 Put back after each call: stdin, the working folder, ``os.environ``, ``sys.argv``, ``sys.path``,
 the handlers of every signal, :data:`trajgen.signals.received`, the warning filters,
 the root logger's handlers and level, and, when matplotlib is loaded, its backend, its
-rcParams and every figure (all closed).
+rcParams, and the figures the command left open closed (the test's own stay).
 """
 
 from __future__ import annotations
@@ -54,18 +54,17 @@ def _put_back_handlers(saved: dict) -> None:
             pass
 
 
-def run_trajgen(*args, cwd: str | Path | None = ROOT, input: str = "") -> tuple[int, str, str]:
+def run_trajgen(*args, cwd: str | Path | None = ROOT) -> tuple[int, str, str]:
     """``trajgen ARGS`` in process, in ``cwd`` (default: the repository, as the
-    subprocess helpers ran it), stdin a file holding ``input`` (not a tty, as a pipe):
-    (exit code, stdout, stderr).  Arguments are str()-ed."""
+    subprocess helpers ran it; None: the current folder), stdin an empty file (no tty):
+    (exit code, stdout, stderr).  Arguments are str()-ed.  Not for ``live`` on stdin,
+    which needs real file descriptors (a subprocess is)."""
     from trajgen import signals
     from trajgen.cli import main
 
     argv = [str(a) for a in args]
     out, err = io.StringIO(), io.StringIO()
-    stdin = tempfile.TemporaryFile("w+")
-    stdin.write(input)
-    stdin.seek(0)
+    stdin = tempfile.TemporaryFile("r")
     saved_stdin = sys.stdin
     saved_cwd = os.getcwd()
     saved_env = dict(os.environ)
@@ -75,6 +74,8 @@ def run_trajgen(*args, cwd: str | Path | None = ROOT, input: str = "") -> tuple[
     saved_log = (list(root.handlers), root.level)
     mpl = sys.modules.get("matplotlib")
     saved_mpl = (mpl.get_backend(), mpl.rcParams.copy()) if mpl is not None else None
+    plt = sys.modules.get("matplotlib.pyplot")
+    saved_figures = set(plt.get_fignums()) if plt is not None else set()
     try:
         if cwd is not None:
             os.chdir(cwd)
@@ -98,11 +99,12 @@ def run_trajgen(*args, cwd: str | Path | None = ROOT, input: str = "") -> tuple[
         signals.received = None
         root.handlers[:] = saved_log[0]
         root.setLevel(saved_log[1])
+        plt = sys.modules.get("matplotlib.pyplot")
+        if plt is not None:             # the figures the command left open, not the test's
+            for number in set(plt.get_fignums()) - saved_figures:
+                plt.close(number)
         mpl = sys.modules.get("matplotlib")
         if mpl is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close("all")
             if saved_mpl is not None:
                 backend, rc = saved_mpl
                 if mpl.get_backend().lower() != backend.lower():

@@ -162,6 +162,19 @@ def test_cli_speed_of_1e_300_is_one_line_without_a_warning():
     one_line_error(proc.returncode, proc.stderr, "speed = 1e-300", "86400")
 
 
+def test_a_subnormal_step_between_untimed_keyframes_repairs_without_a_warning(tmp_path,
+                                                                             capsys):
+    # found by the fuzz below: a step of 2.2e-313 rad overflowed the tangent / step
+    # ratio of the overshoot repair (a RuntimeWarning, a traceback under -W error)
+    rows = [ZERO, "[0, 0, 2.2250738585e-313, 0, 0, 0]", "[0, 0, 1.0, 0, 0, 0]"]
+    path = motion_file(tmp_path, [(None, row) for row in rows])
+    motion = load_motion(path)
+    for policy in (Policy(), Policy(retime=True, repair=True)):
+        pass_gate(motion, policy).to_dict()
+    code, out, err = cli("check", path, "--repair", capsys=capsys)
+    assert code in (0, 1) and "Traceback" not in err and "Warning" not in err, err
+
+
 def test_the_gate_applies_the_bounds_to_a_motion_built_in_python():
     motion = load_motion(MOTIONS / "wave_hello.toml")
     long = trajgen.catmull_rom([0.0, 1e7], np.zeros((2, 6)))

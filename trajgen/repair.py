@@ -76,8 +76,8 @@ def _limited_tangents(traj: PiecewiseCubic) -> np.ndarray:
 def _outside_box(m, delta):
     """True where a tangent m is outside [0, 3] x delta (the region where a Hermite
     segment with both end tangents inside cannot leave its bracket)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = m / delta
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ratio = m / delta               # a subnormal delta overflows: flat below anyway
     flat = np.abs(delta) <= 1e-15
     return np.where(flat, np.abs(m) > 1e-12, (ratio < -1e-12) | (ratio > 3 + 1e-12))
 

@@ -365,10 +365,10 @@ def test_rerun_sdk_is_imported_by_the_writer_not_the_command(tmp_path):
     code = ("import sys; from trajgen.cli import main; "
             f"rc = main(['run', {str(WAVE)!r}, '--no-plot', '--quiet', '--log', "
             f"{str(tmp_path / 'l.csv')!r}, '--rerun', {str(tmp_path / 'r.rrd')!r}]); "
-            "print(rc, 'rerun' in sys.modules)")
+            "print(rc, 'rerun' in sys.modules, 'rerun_bindings' in sys.modules)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           env=ENV, cwd=tmp_path, timeout=300)
-    assert done.stdout.split()[-2:] == ["0", "False"], done.stderr
+    assert done.stdout.split()[-3:] == ["0", "False", "False"], done.stderr
     assert rrd_contents(tmp_path / "r.rrd")[0]["/joints/waist/planned"] > 0
 
 
@@ -402,3 +402,61 @@ def test_the_writer_process_writes_and_one_that_died_is_done_without(tmp_path):
     proc = writer.proc
     writer.close()
     assert proc.returncode is not None
+
+
+def test_the_writer_starts_before_the_command_loads_and_ends_when_unused(tmp_path,
+                                                                         monkeypatch):
+    # started as the command line is read, before the verb's modules (numpy, MuJoCo):
+    # its import overlaps the command's own
+    code = ("import sys; import trajgen.bridges.rerun_process as rp; seen = []\n"
+            "spawn = rp.RecordingProcess._spawn\n"
+            "def spawned(self):\n"
+            "    seen.append('numpy' in sys.modules); return spawn(self)\n"
+            "rp.RecordingProcess._spawn = spawned\n"
+            "from trajgen.cli import main\n"
+            f"rc = main(['run', {str(WAVE)!r}, '--no-plot', '--quiet', '--log', "
+            f"{str(tmp_path / 'l.csv')!r}, '--rerun', {str(tmp_path / 'r.rrd')!r}])\n"
+            "print(rc, seen)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=ENV, cwd=tmp_path, timeout=300)
+    assert done.stdout.split("\n")[-2] == "0 [False]", done.stderr
+    assert rrd_contents(tmp_path / "r.rrd")[0]["/joints/waist/planned"] > 0
+    # a command that ends before its recording (bad input) ends the writer too
+    from trajgen.bridges import rerun_process
+
+    started = []
+    spawn = rerun_process.RecordingProcess._spawn
+
+    def spawned(self):
+        started.append(spawn(self).proc)
+        return self
+
+    monkeypatch.setattr(rerun_process.RecordingProcess, "_spawn", spawned)
+    assert main(["run", str(WAVE), "--no-plot", "--rerun", str(tmp_path / "x.png")]) == 2
+    assert len(started) == 1 and started[0].poll() is not None
+    assert rerun_process._early is None
+
+
+def test_on_the_realtime_clock_every_thread_of_the_writer_is_niced():
+    # Linux's nice is per thread, and the writer is alone in its session (its own
+    # autogroup where Linux groups by session): both are lowered, for the stream's sake
+    from trajgen.bridges import rerun_process
+
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    with rerun_process.early(["run", "m.toml", "--rerun", "x.rrd"]):
+        child = rerun_process._early.proc
+        writer = rerun_process.RecordingProcess().start(nice=True)
+        assert writer.proc is child                  # the early one, taken over
+    try:
+        assert child.poll() is None                  # not ended with the early start
+        for _ in range(2):
+            tids = [int(t) for t in os.listdir(f"/proc/{child.pid}/task")]
+            assert [os.getpriority(os.PRIO_PROCESS, t) for t in tids] == (
+                [min(19, mine + rerun_process.REALTIME_NICE)] * len(tids))
+            time.sleep(0.5)                          # and the threads started since
+        group = Path(f"/proc/{child.pid}/autogroup")
+        if group.exists():
+            assert group.read_text().split()[-1] == str(rerun_process.REALTIME_NICE)
+    finally:
+        writer.close()
+    assert child.returncode is not None

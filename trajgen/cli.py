@@ -151,6 +151,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _command(argv: list[str]) -> int:
+    if any(arg == "--rerun" or arg.startswith("--rerun=") for arg in argv):
+        # the recording's writer first: it imports rerun-sdk while this process imports
+        # the verb (trajgen.bridges.rerun_process.early)
+        from trajgen.bridges.rerun_process import early
+
+        with early(argv):
+            return _verb(argv)
+    return _verb(argv)
+
+
+def _verb(argv: list[str]) -> int:
     parser = build_parser(only=named_verb(argv))
     ArgumentParser.json_errors = "--json" in argv
     try:

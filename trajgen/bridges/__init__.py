@@ -17,7 +17,8 @@ from trajgen.errors import InputError
 
 #: the extra that installs each optional module, and the package it comes from
 EXTRAS = {"rosbags": ("ros2", "rosbags"), "ruamel.yaml": ("ros2", "rosbags"),
-          "rerun": ("rerun", "rerun-sdk"), "pyarrow": ("lerobot", "pyarrow")}
+          "rerun": ("rerun", "rerun-sdk"), "rerun_bindings": ("rerun", "rerun-sdk"),
+          "pyarrow": ("lerobot", "pyarrow")}
 
 
 def _missing(module: str, key: str) -> InputError:

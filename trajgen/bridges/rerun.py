@@ -4,10 +4,11 @@
 Built from the tick log once the stream has ended (however it ended), so the tick loop
 does not pay for it, in two steps: :func:`run_columns` / :func:`teach_columns` gather
 every array the recording holds (numpy and MuJoCo only: no rerun-sdk), and
-:func:`write_columns` hands them to rerun-sdk in whole columns (``send_columns``) on two
-timelines, ``tick`` (the tick index) and ``time`` (its scheduled time, s).  A command
-writes through :class:`trajgen.bridges.rerun_process.RecordingProcess`, whose child
-imports rerun-sdk while the motion runs.  Entities:
+:func:`write_columns` hands them to rerun-sdk's native layer as one chunk per entity
+(what ``rr.send_columns`` sends) on two timelines, ``tick`` (the tick index) and
+``time`` (its scheduled time, s).  A command writes through
+:class:`trajgen.bridges.rerun_process.RecordingProcess`, whose child imports rerun-sdk
+while the motion runs.  Entities:
 
 - ``joints/JOINT/planned``, ``.../commanded``, ``.../measured`` (rad), and
   ``.../tolerance/low`` and ``.../tolerance/high``: the commanded setpoint -+ the
@@ -171,61 +172,134 @@ def teach_columns(names, rate_hz: float, times, positions, events=(), *, tool=No
 
 
 # ----------------------------------------------------------------- the sdk (rerun-sdk)
+#: what each column is, as rerun-sdk's archetypes describe it: (component, archetype,
+#: component type)
+SCALARS = ("Scalars:scalars", "rerun.archetypes.Scalars", "rerun.components.Scalar")
+TEXT = ("TextLog:text", "rerun.archetypes.TextLog", "rerun.components.Text")
+POSITIONS = ("Points3D:positions", "rerun.archetypes.Points3D",
+             "rerun.components.Position3D")
+STRIPS = ("LineStrips3D:strips", "rerun.archetypes.LineStrips3D",
+          "rerun.components.LineStrip3D")
+
+
 def write_columns(path: Path | None, cols: dict, application: str = "trajgen") -> Path | None:
     """Write the recording of ``cols`` (:func:`run_columns`) to ``path``, through its
-    :func:`partial_path` renamed once complete (None: to a spawned viewer)."""
-    rr = optional_import("rerun", key="--rerun")
-    strict = rr.strict_mode()
-    rr.set_strict_mode(True)     # a value rerun cannot log raises: no silent gap
-    try:
-        return _write(rr, path, cols, application)
-    finally:
-        rr.set_strict_mode(strict)
+    :func:`partial_path` renamed once its footer is written (None: to a spawned viewer).
 
+    The chunks go straight to rerun-sdk's native layer (``rerun_bindings``, with
+    pyarrow: 0.2-0.3 s to import against 0.45-1.0 s for ``import rerun``, which builds
+    every archetype class first), built as ``rr.send_columns`` builds them for the
+    archetypes named above (a test holds the file equal to the SDK's, chunk by chunk);
+    no wrapper that could turn an error into a warning sits between, so whatever
+    cannot be logged raises (strict mode).  Spawning the viewer goes through the SDK
+    (``rr.RecordingStream.spawn``), which finds and starts the viewer."""
+    import uuid
 
-def _write(rr, path, cols, application):
-    rec = rr.RecordingStream(application, send_properties=False)
+    bindings = optional_import("rerun_bindings", key="--rerun")
+    pa = optional_import("pyarrow", key="--rerun")
     partial = None if path is None else partial_path(Path(path))
     if partial is None:
-        rec.spawn()
+        rr = optional_import("rerun", key="--rerun")
+        stream = rr.RecordingStream(application, send_properties=False)
+        stream.spawn()
+        rec = stream.to_native()
     else:
-        rec.save(str(partial))
-
-    def columns(entity, ticks, times, archetype_columns):
-        rr.send_columns(entity, indexes=[rr.TimeColumn("tick", sequence=ticks),
-                                         rr.TimeColumn("time", duration=times)],
-                        columns=archetype_columns, recording=rec)
-
+        rec = bindings.new_recording(application_id=application,
+                                     recording_id=uuid.uuid4().hex, make_default=False,
+                                     make_thread_default=False, default_enabled=True,
+                                     send_properties=False)
+        bindings.save(str(partial), None, rec)
     try:
-        for entity, ticks, times, values in cols["curves"]:
-            columns(entity, ticks, times, rr.Scalars.columns(scalars=values))
-        if cols["events"]:
-            k = np.array([e[0] for e in cols["events"]], np.int64)
-            columns("events", k, k / cols["rate_hz"],
-                    rr.TextLog.columns(text=[e[1] for e in cols["events"]]))
-        for entity, xyz in cols["tool"]:
-            rec.log(entity, rr.LineStrips3D([xyz]), static=True)
-        if cols["arm"] is not None:
-            ticks, times, points, parent = cols["arm"]
-            n, nb = points.shape[:2]
-            ends = np.concatenate([np.zeros((n, 1, 3)), points], axis=1)[:, parent]
-            # (n * nb, 2, 3) as one array: rerun's numpy path (a list is 5x slower)
-            segments = np.stack([points, ends], axis=2).reshape(-1, 2, 3)
-            lengths = np.full(n, nb)
-            columns("arm/bodies", ticks, times,
-                    rr.Points3D.columns(positions=points.reshape(-1, 3)).partition(lengths))
-            columns("arm/links", ticks, times,
-                    rr.LineStrips3D.columns(strips=segments).partition(lengths))
-        rec.flush()
+        _send(bindings, pa, rec, cols)
+        bindings.flush(recording=rec)
     except BaseException:
         if partial is not None:
-            rec.disconnect()
+            bindings.disconnect(recording=rec)
             partial.unlink(missing_ok=True)     # no recording rather than a cut one
         raise
-    if partial is not None:
-        rec.disconnect()
-        os.replace(partial, path)
+    bindings.disconnect(recording=rec)          # a file: its footer written, closed
+    if partial is None:
+        return None
+    if not bindings.check_for_rrd_footer(str(partial)):
+        partial.unlink(missing_ok=True)
+        raise OSError(f"{partial}: rerun-sdk closed the file without its footer")
+    os.replace(partial, path)
     return path
+
+
+def _send(bindings, pa, rec, cols: dict) -> None:
+    """Every column of ``cols`` as one chunk per entity on the ``tick`` and ``time``
+    timelines (the tool paths static): ValueError naming the entity for an array of
+    the wrong shape or length."""
+    def component(spec):
+        return bindings.ComponentDescriptor(spec[0], archetype=spec[1],
+                                            component_type=spec[2])
+
+    def rows(values, lengths=None):
+        """One row per tick: ``values`` (an arrow array) split by ``lengths``
+        (None: one each), as ``ComponentColumn.partition`` does."""
+        n = len(values) if lengths is None else len(lengths)
+        offsets = (np.arange(n + 1, dtype=np.int32) if lengths is None else
+                   np.concatenate([[0], np.cumsum(lengths)]).astype(np.int32))
+        return pa.ListArray.from_arrays(pa.array(offsets, pa.int32()), values)
+
+    vec3_type = pa.list_(pa.field("item", pa.float32(), nullable=False), 3)
+
+    def vec3(entity, xyz):
+        xyz = np.asarray(xyz)
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise ValueError(f"{entity}: 3D points are (N, 3), got shape {xyz.shape}")
+        return pa.FixedSizeListArray.from_arrays(
+            pa.array(np.ascontiguousarray(xyz, np.float32).ravel(), pa.float32()),
+            type=vec3_type)
+
+    def strips(entity, xyz, points_each):
+        """(N * points_each, 3) points as N line strips."""
+        n = len(xyz) // points_each
+        return pa.ListArray.from_arrays(
+            pa.array(np.arange(0, n * points_each + 1, points_each, dtype=np.int32)),
+            vec3(entity, xyz),
+            type=pa.list_(pa.field("item", vec3_type, nullable=False)))
+
+    def send(entity, ticks, times, spec, column):
+        ticks, times = np.asarray(ticks, np.int64), np.asarray(times, float)
+        if not (len(ticks) == len(times) == len(column)):
+            raise ValueError(f"{entity}: {len(ticks)} ticks, {len(times)} times and "
+                             f"{len(column)} rows: one row per tick")
+        bindings.send_arrow_chunk(
+            entity,
+            timelines={"tick": pa.array(ticks, pa.int64()),
+                       "time": pa.array((times * 1e9).astype("timedelta64[ns]"),
+                                        pa.duration("ns"))},
+            components={component(spec): column}, recording=rec)
+
+    for entity, ticks, times, values in cols["curves"]:
+        values = np.asarray(values, float)
+        if values.ndim != 1:
+            raise ValueError(f"{entity}: a curve is one value per tick, got shape "
+                             f"{values.shape}")
+        send(entity, ticks, times, SCALARS, rows(pa.array(values, pa.float64())))
+    if cols["events"]:
+        k = np.array([e[0] for e in cols["events"]], np.int64)
+        send("events", k, k / cols["rate_hz"], TEXT,
+             rows(pa.array([str(e[1]) for e in cols["events"]], pa.string())))
+    for entity, xyz in cols["tool"]:
+        bindings.log_arrow_msg(entity, components={
+            component(STRIPS): strips(entity, xyz, len(xyz))}, static_=True, recording=rec)
+    if cols["arm"] is not None:
+        ticks, times, points, parent = cols["arm"]
+        points = np.asarray(points, float)
+        if points.ndim != 3 or points.shape[2] != 3:
+            raise ValueError(f"arm/bodies: body origins are (ticks, bodies, 3), got shape "
+                             f"{points.shape}")
+        n, nb = points.shape[:2]
+        ends = np.concatenate([np.zeros((n, 1, 3)), points], axis=1)[:, parent]
+        lengths = np.full(n, nb)
+        send("arm/bodies", ticks, times, POSITIONS,
+             rows(vec3("arm/bodies", points.reshape(-1, 3)), lengths))
+        segments = np.stack([points, ends], axis=2).reshape(-1, 3)   # (n * nb * 2, 3)
+        send("arm/links", ticks, times, STRIPS,
+             rows(strips("arm/links", segments, 2), lengths))
 
 
 def write_run(path: Path | None, log, *, trajectory=None, path_tolerance=None,

@@ -8,8 +8,9 @@
    with and without the recording; realtime 500 Hz late ticks with and without it,
    measured alternately in the same run.
 
-`python benchmarks/bench_bridges.py [REPS]` (default 5 of each; the load average is
-printed beside each figure: the machine is shared).
+`python benchmarks/bench_bridges.py [REPS] [--only=ros|dataset|rerun]` (default 5 of
+each, every part; the load average is printed beside each figure: the machine is
+shared).
 """
 
 from __future__ import annotations
@@ -28,6 +29,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 TRAJGEN = [sys.executable, "-m", "trajgen"]
+#: the commands' environment: bytecode cached even where the shell says not to
+#: (PYTHONDONTWRITEBYTECODE: each command would compile trajgen again, ~0.3 s of CPU,
+#: and the writer's process too), as an installed trajgen runs
+CHILD_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
 def round_trip():
@@ -102,8 +107,9 @@ def dataset_rate(reps: int):
 
 
 def rerun_overhead(reps: int):
-    """--rerun on a lockstep run (the command's wall time, and its CPU time, with and
-    without, alternated), and realtime 500 Hz late / skipped ticks with and without."""
+    """--rerun on a lockstep run (the command's wall time, and its CPU time with the
+    writer's process, with and without, alternated after one untimed run of each), and
+    realtime 500 Hz late / skipped ticks with and without (alternated)."""
     motion = ROOT / "configs" / "motions" / "wave_hello.toml"
     with tempfile.TemporaryDirectory() as tmp:
         def run(extra, clock="lockstep"):
@@ -112,25 +118,35 @@ def rerun_overhead(reps: int):
             out = subprocess.run(TRAJGEN + ["run", str(motion), "--rate", "500", "--clock",
                                             clock, "--json", "--no-plot", "--quiet", "--log",
                                             f"{tmp}/l.csv", *extra],
-                                 capture_output=True, text=True)
+                                 capture_output=True, text=True, env=CHILD_ENV)
             wall = time.perf_counter() - t0
             after = os.times()
             cpu = (after.children_user - before.children_user
                    + after.children_system - before.children_system)
-            return wall, cpu, json.loads(out.stdout)
+            summary = json.loads(out.stdout)
+            if clock == "lockstep" and (summary["stopped"] != "done"
+                                        or (extra and "rerun" not in summary["files"])):
+                raise SystemExit(f"the run did not end done with its files: {out.stderr}")
+            return wall, cpu, summary
 
+        run([])                              # untimed: the bytecode written, files cached
+        run(["--rerun", f"{tmp}/warm.rrd"])
         plain, rec = [], []
+        load = [os.getloadavg()[0]]
         for i in range(reps):
             plain.append(run([])[:2])
             rec.append(run(["--rerun", f"{tmp}/r{i}.rrd"])[:2])
+            load.append(os.getloadavg()[0])
         a = statistics.median(w for w, _ in plain)
         b = statistics.median(w for w, _ in rec)
         ca = statistics.median(c for _, c in plain)
         cb = statistics.median(c for _, c in rec)
+        pairs = statistics.median(r[0] / p[0] for p, r in zip(plain, rec))
         print(f"--rerun on a lockstep 500 Hz run of wave_hello (3001 ticks): command {a:.2f} s "
-              f"without, {b:.2f} s with: x{b / a:.2f} wall (target <= 1.3); CPU {ca:.2f} s "
+              f"without, {b:.2f} s with: x{b / a:.2f} wall (target <= 1.3; median of the "
+              f"{reps} alternated pairs' ratios x{pairs:.2f}, +{b - a:.2f} s); CPU {ca:.2f} s "
               f"and {cb:.2f} s (the writer's process included): x{cb / ca:.2f} "
-              f"(medians of {reps}; {_load()})")
+              f"(medians of {reps}; 1-min load {min(load):.1f}-{max(load):.1f}; {_load()})")
         late = {"without": [], "with": []}
         for i in range(reps):
             for label, extra in (("without", []), ("with", ["--rerun", f"{tmp}/rt{i}.rrd"])):
@@ -144,8 +160,13 @@ def rerun_overhead(reps: int):
               f"{med['without']} and {med['with']} ({_load()})")
 
 
+PARTS = {"ros": lambda reps: round_trip(), "dataset": dataset_rate, "rerun": rerun_overhead}
+
+
 if __name__ == "__main__":
-    reps = int(sys.argv[1]) if len(sys.argv) > 1 else 5
-    round_trip()
-    dataset_rate(reps)
-    rerun_overhead(reps)
+    args = sys.argv[1:]
+    only = [a.split("=", 1)[1] for a in args if a.startswith("--only=")]
+    numbers = [a for a in args if not a.startswith("--only=")]
+    reps = int(numbers[0]) if numbers else 5
+    for name in only or list(PARTS):
+        PARTS[name](reps)

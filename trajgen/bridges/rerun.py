@@ -182,6 +182,13 @@ STRIPS = ("LineStrips3D:strips", "rerun.archetypes.LineStrips3D",
           "rerun.components.LineStrip3D")
 
 
+def prepare() -> None:
+    """Load now what a first write would load: pyarrow, and what its first conversion
+    of a numpy array imports (numpy.ma, 0.05-0.08 s), for a writer that waits."""
+    pa = optional_import("pyarrow", key="--rerun")
+    pa.array(np.zeros(1), pa.float64())
+
+
 def write_columns(path: Path | None, cols: dict, application: str = "trajgen") -> Path | None:
     """Write the recording of ``cols`` (:func:`run_columns`) to ``path``, through its
     :func:`partial_path` renamed once its footer is written (None: to a spawned viewer).

@@ -173,10 +173,11 @@ def main(argv: list[str]) -> int:
     try:
         # the point: imported while the parent streams (what write_columns needs of
         # rerun-sdk for a file: its native layer, and pyarrow)
-        import pyarrow  # noqa: F401
         import rerun_bindings  # noqa: F401
 
-        from trajgen.bridges.rerun import write_columns
+        from trajgen.bridges.rerun import prepare, write_columns
+
+        prepare()
     except ImportError as exc:
         print(f"unavailable: {exc}", flush=True)
         return 1

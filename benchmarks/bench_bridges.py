@@ -6,7 +6,15 @@
    command on one process (--jobs 1) and on two (--jobs 2, its worker pool).
 3. `--rerun`: a lockstep run of wave_hello at 500 Hz, the command's wall and CPU time
    with and without the recording; realtime 500 Hz late ticks with and without it,
-   measured alternately in the same run.
+   measured alternately in the same run; and the recording writer's CPU time before
+   the realtime stream and during it (read from /proc: what it could take from the
+   stream, a figure the load does not move as it moves the late ticks).
+   Measured (closing note of issue 23 for the quiet machine): at load 7-9 on 2 CPUs,
+   before this writer (main e1c5315: `import rerun` in a child started before the
+   motion loads, waited for to its exit) lockstep x2.22 wall, x2.46 CPU, and 0.44 s of
+   the writer's CPU inside the realtime stream; after (rerun-sdk's native layer only,
+   the child started as the command line is read, leaving once the file is renamed)
+   x1.04 wall (x1.05 pairs), x1.34 CPU, 0.00-0.06 s inside the stream.
 
 `python benchmarks/bench_bridges.py [REPS] [--only=ros|dataset|rerun]` (default 5 of
 each, every part; the load average is printed beside each figure: the machine is
@@ -158,6 +166,56 @@ def rerun_overhead(reps: int):
         print(f"realtime 500 Hz late / skipped ticks of 3001 (each run: late, skipped, how "
               f"it ended): without {late['without']}, with {late['with']}; medians "
               f"{med['without']} and {med['with']} ({_load()})")
+        spans = [writer_cpu(motion, f"{tmp}/w{i}.rrd", f"{tmp}/l.csv") for i in range(reps)]
+        print(f"realtime 500 Hz with --rerun, the writer's CPU time: before the stream "
+              f"{statistics.median(s[0] for s in spans):.2f} s, during it "
+              f"{statistics.median(s[1] for s in spans):.2f} s (each run: "
+              f"{[tuple(round(x, 2) for x in s) for s in spans]}; medians of {reps}; the "
+              f"late ticks above move with the load, this does not; {_load()})")
+
+
+#: the command run in-process, with the writer's CPU time read (/proc) as the stream
+#: starts and as the recording is sent: (before, during) s on one line
+_WRITER_CPU = """
+import os, sys
+import trajgen.bridges.rerun_process as rp
+marks = {}
+def cpu():
+    f = open(f"/proc/{marks['pid']}/stat").read().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+start, write = rp.RecordingProcess.start, rp.RecordingProcess.write
+spawn = getattr(rp.RecordingProcess, "_spawn", None)     # the early start (none before)
+def spawned(self):
+    spawn(self); marks["pid"] = self.proc.pid; return self
+def started(self, **kw):
+    start(self, **kw)
+    marks.setdefault("pid", self.proc.pid)
+    import trajgen.stream as st
+    stream = st.Streamer._stream
+    def streaming(s, *a, **k):
+        marks["start"] = cpu(); return stream(s, *a, **k)
+    st.Streamer._stream = streaming
+    return self
+def written(self, *a, **k):
+    marks["end"] = cpu(); return write(self, *a, **k)
+if spawn is not None:
+    rp.RecordingProcess._spawn = spawned
+rp.RecordingProcess.start = started
+rp.RecordingProcess.write = written
+from trajgen.cli import main
+rc = main(sys.argv[1:])
+print(rc, marks["start"], marks["end"] - marks["start"], file=sys.stderr)
+"""
+
+
+def writer_cpu(motion: Path, rrd: str, log: str) -> tuple[float, float]:
+    """The writer's CPU time (s) before a realtime 500 Hz stream and during it (to the
+    moment the recording is sent), by /proc: what it could take from the stream."""
+    out = subprocess.run([sys.executable, "-c", _WRITER_CPU, "run", str(motion), "--rate",
+                          "500", "--clock", "realtime", "--no-plot", "--quiet", "--log", log,
+                          "--rerun", rrd], capture_output=True, text=True, env=CHILD_ENV)
+    rc, before, during = out.stderr.split("\n")[-2].split()
+    return float(before), float(during)
 
 
 PARTS = {"ros": lambda reps: round_trip(), "dataset": dataset_rate, "rerun": rerun_overhead}

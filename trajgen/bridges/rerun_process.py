@@ -178,7 +178,7 @@ def main(argv: list[str]) -> int:
         from trajgen.bridges.rerun import prepare, write_columns
 
         prepare()
-    except ImportError as exc:
+    except (ImportError, TrajgenError) as exc:      # its library is not there
         print(f"unavailable: {exc}", flush=True)
         return 1
     data = sys.stdin.buffer.read()

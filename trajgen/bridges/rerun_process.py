@@ -5,8 +5,10 @@ lockstep run of a few seconds of motion; threads would not overlap it (the impor
 the GIL).  So the child is started as early as the command line shows a recording is
 asked for: :func:`early`, around the whole command, before the command's own modules
 (numpy, MuJoCo) load; :meth:`RecordingProcess.start` takes that child over (or starts
-one) once the command's outputs are settled.  The child imports rerun-sdk on another
-core while the command loads, plans and streams, then waits.
+one) once the command's outputs are settled.  The child imports what a file needs of
+rerun-sdk (its native layer, ``rerun_bindings``, and pyarrow: 0.2-0.3 s, see
+:func:`trajgen.bridges.rerun.write_columns`) on another core while the command loads,
+plans and streams, then waits.
 :meth:`RecordingProcess.write` sends it the columns
 (:func:`trajgen.bridges.rerun.run_columns`, pickled down its stdin) and waits for the
 file; the child writes ``OUT.rrd.partial``, renames it to ``OUT.rrd`` once complete,

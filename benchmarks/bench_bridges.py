@@ -9,12 +9,14 @@
    measured alternately in the same run; and the recording writer's CPU time before
    the realtime stream and during it (read from /proc: what it could take from the
    stream, a figure the load does not move as it moves the late ticks).
-   Measured (closing note of issue 23 for the quiet machine): at load 7-9 on 2 CPUs,
+   Measured at load 6-9 on 2 CPUs (the closing note of issue 23 for a quiet machine):
    before this writer (main e1c5315: `import rerun` in a child started before the
-   motion loads, waited for to its exit) lockstep x2.22 wall, x2.46 CPU, and 0.44 s of
-   the writer's CPU inside the realtime stream; after (rerun-sdk's native layer only,
-   the child started as the command line is read, leaving once the file is renamed)
-   x1.04 wall (x1.05 pairs), x1.34 CPU, 0.00-0.06 s inside the stream.
+   motion loads, waited for to its exit) lockstep x2.22 and x2.50 wall in two runs,
+   x2.46 / x2.75 CPU, and 0.30-0.42 s of the writer's CPU inside the realtime stream;
+   after (rerun-sdk's native layer only, the child started as the command line is
+   read, leaving once the file is renamed) x1.04 and x1.44 wall (pairs x1.05 / x1.26),
+   x1.34 / x1.53 CPU, 0.00-0.06 s inside the stream.  Late ticks at that load are the
+   load's, with or without.
 
 `python benchmarks/bench_bridges.py [REPS] [--only=ros|dataset|rerun]` (default 5 of
 each, every part; the load average is printed beside each figure: the machine is

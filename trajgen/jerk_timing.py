@@ -48,6 +48,9 @@ _ROUNDS = 200
 #: sqrt(step / stopping distances), a few rounds).
 NEAR_SLOWEST = 0.8
 _PRESCALE_ROUNDS = 3
+#: The acceleration (a fraction of amax, along the motion or against it) a joint that
+#: sets one segment's time starts with where it passes a knot below its velocity limit.
+PASS_ACCELERATION = 0.5
 #: Relative tolerances of the one-way check (velocity) and of the integrated end state.
 _V_TOL = 1e-12
 _END_TOL = 1e-11
@@ -119,9 +122,12 @@ def _planner(J, vmax, amax, jmax, least):
 
 
 def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
-    """(v, a, movable) (K, J): the states to try first, signed, and where they may be
-    scaled (turning and passing knots); each (S, J): the joints' rest-to-rest times
-    (computed here where not given)."""
+    """(v, a, movable, plain) (K, J): the states to try first, signed, where they may be
+    scaled (turning and passing knots), and (plain, (K, J) bool or None) where a knot's
+    state is a boost (:data:`PASS_ACCELERATION`) whose first failure falls back to the
+    plain passing state instead of a scaling (None: no boost; each (S, J): the joints'
+    rest-to-rest times, computed here where not given).  Returns
+    (v, a, movable, (boosted, v_plain))."""
     K, J = p.shape
     # steps of opposite signs on either side: a turn; of the same sign: passing
     side = sgn[:-1] * sgn[1:]
@@ -140,6 +146,27 @@ def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
         w = np.minimum(vmax, 2.0 * np.sqrt(u[:-1] * u[1:]))
         v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
         a[1:-1] = np.where(turn[1:-1], -sgn[:-1] * amax, 0.0)
+        # The joint that sets a segment's time passes the knots beside it as fast as it
+        # can while still able to stop within its run (the one-way steps to the knots
+        # where it turns or rests, behind and ahead), speeding up through a knot whose
+        # next segment it sets and braking through one whose last segment it sets.
+        sets = each >= rest                                                   # (S, J)
+        after, before = sets[1:] & passing[1:-1], sets[:-1] & passing[1:-1]
+        boosted = plain = None
+        if np.count_nonzero(after | before):
+            behind, ahead = _run_room(p, passing)
+            can = np.minimum(scurve.stopping_speed(behind, amax, jmax),
+                             scurve.stopping_speed(ahead, amax, jmax))
+            fast = np.maximum(w, np.minimum(vmax, can))
+            boosted = np.zeros((K, J), dtype=bool)
+            boosted[1:-1] = (after | before) & (fast > w)
+            plain = v.copy()
+            w = np.where(boosted[1:-1], fast, w)
+            ramp = PASS_ACCELERATION * amax * (w < vmax)
+            pass_a = np.where(after & ~before, ramp, 0.0) - np.where(before & ~after,
+                                                                     ramp, 0.0)
+            v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
+            a[1:-1] += np.where(boosted[1:-1], sgn[1:] * pass_a, 0.0)
         # A joint well below its segment's slowest will slow down there: it needs room
         # to stop from the states at both ends (the slowest ones hardly slow down).
         slow = each < NEAR_SLOWEST * rest
@@ -156,7 +183,22 @@ def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
             np.minimum(g[1:], f, out=g[1:])
             v *= g
             a *= g
-    return v, a, turn | passing
+            if plain is not None:
+                plain *= g
+    return v, a, turn | passing, (boosted, plain)
+
+
+def _run_room(p, passing):
+    """(behind, ahead) (K - 2, J) rad: from each inner knot, the distance back to the
+    last knot before it and on to the next knot after it where the joint does not pass
+    (it turns, rests or keeps still there; passing (K, J), the ends never pass)."""
+    K, J = p.shape
+    at = np.arange(K)[:, None]
+    last = np.maximum.accumulate(np.where(passing, 0, at), axis=0)
+    nxt = np.minimum.accumulate(np.where(passing, K - 1, at)[::-1], axis=0)[::-1]
+    cols = np.arange(J)[None, :]
+    inner = p[1:-1]
+    return (np.abs(inner - p[last[1:-1], cols]), np.abs(p[nxt[1:-1], cols] - inner))
 
 
 def _one_way_failures(d, sgn, v0, a0, v1, a1, t, j, vmax, amax):
@@ -194,7 +236,8 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
     S = K - 1
     d = p[1:] - p[:-1]
     sgn = np.sign(d)
-    v_start, a_start, movable = _starting_states(p, d, sgn, vmax, amax, jmax, rest)
+    v_start, a_start, movable, (boosted, plain) = _starting_states(p, d, sgn, vmax,
+                                                                  amax, jmax, rest)
     scale = None                                 # every state as it starts, until one fails
     planner = _planner(J, vmax, amax, jmax, least)
     p_rows = p.tolist()
@@ -236,11 +279,24 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
         if np.count_nonzero(keep[:seg.size] | keep[seg.size:]) < seg.size:
             return None                    # at rest at both knots and still not one way
         knots, joints = knots[keep], joints[keep]
+        replan = knots
+        if boosted is not None:
+            # a failure beside a boosted state: that state back to the plain one, the
+            # other knot's kept (the boost is the likelier cause)
+            pair = boosted[seg, joint] | boosted[seg + 1, joint]
+            if np.count_nonzero(pair):
+                back = np.concatenate([pair, pair])[keep]
+                kb, jb = knots[back], joints[back]
+                hit = boosted[kb, jb]
+                kb, jb = kb[hit], jb[hit]
+                v_start[kb, jb], a_start[kb, jb] = plain[kb, jb], 0.0
+                boosted[kb, jb] = False
+                knots, joints = knots[~back], joints[~back]
         scale[knots, joints] *= BACKOFF
         scale[scale < FLOOR] = 0.0
         dirty = np.zeros(S + 1, dtype=bool)
-        dirty[knots] = True
-        dirty[knots - 1] = True                  # knot 0 never moves: no wrap to -1
+        dirty[replan] = True
+        dirty[replan - 1] = True                 # knot 0 never moves: no wrap to -1
         dirty = dirty[:S] & ~holds
         todo = np.flatnonzero(dirty)
     else:

@@ -108,6 +108,19 @@ def stop_distance(speed, acceleration, amax, jmax, moving=None):
         return 0.5 * w * _pulse(w, amax, jmax, False) + turn
 
 
+
+def stopping_speed(distance, amax, jmax):
+    """Largest speed (rad/s, >= 0) at zero acceleration from which a joint stops within
+    |distance| (rad) under amax and jmax: the inverse of :func:`stop_distance`'s first
+    form, w t(w) / 2 = distance (w^1.5 / sqrt(jmax) for a short pulse, w^2 / 2 amax +
+    w amax / 2 jmax for a long one).  Broadcasts."""
+    R = np.abs(distance)
+    with np.errstate(all="ignore"):
+        w0 = amax * amax / jmax                     # the longest short pulse's change
+        short = np.cbrt(R * np.sqrt(jmax)) ** 2
+        long_ = 0.5 * (np.sqrt(w0 * w0 + 8.0 * amax * R) - w0)
+        return np.where(short <= w0, short, long_)
+
 # ---------------------------------------------------------------------------- roots
 def _increasing_root(F, lo, hi, *args, guess=None):
     """x in [lo, hi] with F(x, *args) = 0 for F increasing in x, elementwise over the

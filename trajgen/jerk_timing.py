@@ -122,12 +122,11 @@ def _planner(J, vmax, amax, jmax, least):
 
 
 def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
-    """(v, a, movable, plain) (K, J): the states to try first, signed, where they may be
-    scaled (turning and passing knots), and (plain, (K, J) bool or None) where a knot's
-    state is a boost (:data:`PASS_ACCELERATION`) whose first failure falls back to the
-    plain passing state instead of a scaling (None: no boost; each (S, J): the joints'
-    rest-to-rest times, computed here where not given).  Returns
-    (v, a, movable, (boosted, v_plain))."""
+    """(v, a, movable, (boosted, plain)): the states to try first (K, J), signed; where
+    they may be scaled (turning and passing knots, (K, J) bool); where a knot's state is
+    a boost (the joint sets a segment beside it) and the plain passing state (K, J) its
+    first failure falls back to (both None where nothing is boosted).  each (S, J): the
+    joints' rest-to-rest times (computed here where not given)."""
     K, J = p.shape
     # steps of opposite signs on either side: a turn; of the same sign: passing
     side = sgn[:-1] * sgn[1:]
@@ -152,21 +151,27 @@ def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
         # next segment it sets and braking through one whose last segment it sets.
         sets = each >= rest                                                   # (S, J)
         after, before = sets[1:] & passing[1:-1], sets[:-1] & passing[1:-1]
+        boost = after | before
         boosted = plain = None
-        if np.count_nonzero(after | before):
-            behind, ahead = _run_room(p, passing)
-            can = np.minimum(scurve.stopping_speed(behind, amax, jmax),
-                             scurve.stopping_speed(ahead, amax, jmax))
-            fast = np.maximum(w, np.minimum(vmax, can))
+        if np.count_nonzero(boost):
+            # room to stop: along the run, and within the segment it does not set, less
+            # what the far knot's state needs there (a turn's acceleration, a speed)
+            far = scurve.stop_distance(v, a, amax, jmax, passing)              # (K, J)
+            room = np.minimum(*_run_room(p, passing))
+            side = np.where(after, ad[:-1] - far[:-2], ad[1:] - far[2:])
+            np.minimum(room, np.where(after & before, room, side), out=room)
+            fast = np.minimum(vmax, scurve.stopping_speed(np.maximum(room, 0.0), amax,
+                                                          jmax))
+            boost &= fast > w
             boosted = np.zeros((K, J), dtype=bool)
-            boosted[1:-1] = (after | before) & (fast > w)
+            boosted[1:-1] = boost
             plain = v.copy()
-            w = np.where(boosted[1:-1], fast, w)
-            ramp = PASS_ACCELERATION * amax * (w < vmax)
-            pass_a = np.where(after & ~before, ramp, 0.0) - np.where(before & ~after,
-                                                                     ramp, 0.0)
+            w = np.where(boost, fast, w)
+            ramp = np.where(w < vmax, PASS_ACCELERATION * amax, 0.0)
+            ramp *= sgn[1:]
             v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
-            a[1:-1] += np.where(boosted[1:-1], sgn[1:] * pass_a, 0.0)
+            a[1:-1] += np.where(boost & ~before, ramp, 0.0)
+            a[1:-1] -= np.where(boost & ~after, ramp, 0.0)
         # A joint well below its segment's slowest will slow down there: it needs room
         # to stop from the states at both ends (the slowest ones hardly slow down).
         slow = each < NEAR_SLOWEST * rest

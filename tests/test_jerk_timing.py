@@ -463,7 +463,8 @@ def test_collinear_evenly_spaced_points_pass_at_speed():
 
 def test_random_waypoints_beat_ruckig_through_rest():
     """The benchmark's setting (the wx250s limits, random waypoints in the middle half
-    of each range), smaller: a median under 0.93 x Ruckig through rest and never slower
+    of each range), smaller: a median under 0.922 x Ruckig through rest (0.926 before
+    the joint that sets a segment's time passed its knots boosted) and never slower
     than the zero-acceleration plan by more than 2 %."""
     from trajgen.robot import load_robot
 
@@ -479,7 +480,7 @@ def test_random_waypoints_beat_ruckig_through_rest():
         assert_jerk_plan(p, vmax, amax, jmax, result)
         ratios.append(result.duration / through_rest(p, vmax, amax, jmax))
         assert result.duration <= 1.02 * zero_acceleration_duration(p, vmax, amax, jmax)
-    assert np.median(ratios) <= 0.93
+    assert np.median(ratios) <= 0.922
 
 
 def test_ruckig_phases_become_the_cubic_ruckig_samples():
@@ -575,26 +576,71 @@ def test_within_brackets_is_exact_between_switch_knots():
     assert not within_brackets(peak, times, p)
 
 
-def test_timings_stay_those_stored_before_the_compute_tuning():
+def test_timings_are_at_most_those_stored_before_the_boost():
     """180 seeded waypoint sets (tests/data/make_jerk_through_times.py: random, zig-zag,
     collinear, still joints, stiff jerk limits, holds, speed < 1; 47 of them re-plan some
-    segments, 106 Ruckig refusals among them): the waypoint times equal those the
-    planner gave before its compute was tuned, to 1e-12 of the duration, and every plan
-    is still proven."""
+    segments, 106 Ruckig refusals among them), against the waypoint times the planner
+    gave before the boost of the joint that sets a segment's time (its compute tuning
+    kept those to 1e-12): every plan still proven, at least 40 of them shorter (58
+    when the boost came), none more than 0.5 % longer (2 of 180 are, by at most 0.2 %:
+    a boost that plans but leaves a neighbour slower), and all of them shorter in sum."""
     from trajgen.timing import within_brackets
 
     cases = json.loads((ROOT / "tests" / "data" / "jerk_through_times.json").read_text())
     assert len(cases) == 180
+    ratios = []
     for c in cases:
         p, vmax, amax, jmax = (np.array(c[k]) for k in ("p", "vmax", "amax", "jmax"))
         result = plan(p, vmax, amax, "hermite", c["speed"], max_jerk=jmax)
         stored = np.array(c["times"])
-        np.testing.assert_allclose(result.times, stored, rtol=0, atol=1e-12 * stored[-1])
+        ratios.append(result.times[-1] / stored[-1])
         rep = check_trajectory(result.trajectory, None, None, vmax * c["speed"],
                                amax * c["speed"] ** 2, max_jerk=jmax * c["speed"] ** 3,
                                max_acceleration_jump=0.0, from_rest=True)
         assert rep.ok, rep.table()
         assert within_brackets(result.trajectory, result.times, p)
+    ratios = np.array(ratios)
+    assert ratios.max() <= 1.005
+    assert np.count_nonzero(ratios < 1.0 - 1e-9) >= 40
+    assert np.mean(ratios) < 0.998
+
+
+def test_the_joint_that_sets_a_segment_passes_its_knot_speeding_up():
+    """Joint 0 steps 0.1 rad, then 1.5 rad the same way (it sets the second segment's
+    time); joint 1 sets the first one.  Joint 0 passes the knot between them speeding up
+    at half its acceleration limit, 1.3 x faster than the mean-speed guess 2 sqrt(u0 u1)
+    (u: its step over each segment's rest-to-rest time; the planner before passed it at
+    that guess and zero acceleration), and the plan is proven, one way and under 0.93 x
+    Ruckig through rest (0.925; 0.941 before)."""
+    p = np.array([[0.0, 0.0], [0.1, 1.2], [1.6, 1.0]])
+    vmax, amax, jmax = np.array([1.0, 1.0]), np.array([3.0, 3.0]), np.array([20.0, 20.0])
+    result = plan(p, vmax, amax, "hermite", max_jerk=jmax)
+    assert_jerk_plan(p, vmax, amax, jmax, result)
+    assert_one_way(p, result)
+    traj = result.trajectory
+    knot = result.times[1:2]
+    assert traj(knot, 2)[0, 0] == pytest.approx(0.5 * amax[0], rel=1e-9)
+    rest = rest_to_rest_time(np.diff(p, axis=0), vmax, amax, jmax).max(axis=1)
+    guess = 2.0 * np.sqrt(0.1 / rest[0] * 1.5 / rest[1])
+    assert traj(knot, 1)[0, 0] > 1.3 * guess
+    assert result.duration <= 0.93 * through_rest(p, vmax, amax, jmax)
+
+
+def test_stopping_speed_inverts_stop_distance():
+    """scurve.stopping_speed(distance): the speed at zero acceleration whose
+    stop_distance is that distance, short pulses and long ones, and 0 at 0."""
+    from trajgen.scurve import stop_distance, stopping_speed
+
+    rng = np.random.default_rng(8)
+    amax = rng.uniform(0.5, 20.0, 400)
+    jmax = amax * rng.uniform(2.0, 30.0, 400)
+    R = rng.uniform(0.0, 2.0, 400) ** 3
+    w = stopping_speed(R, amax, jmax)
+    np.testing.assert_allclose(stop_distance(w, 0.0, amax, jmax), R, rtol=1e-12,
+                               atol=1e-15)
+    short = w <= amax * amax / jmax
+    assert 50 < np.count_nonzero(short) < 350                  # both forms exercised
+    assert stopping_speed(0.0, 3.0, 20.0) == 0.0
 
 
 def test_stop_distance_of_states_that_either_move_or_turn_is_the_same_bits():

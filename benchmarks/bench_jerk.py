@@ -55,6 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import trajgen  # noqa: E402
 from benchmarks.bench_timing_toppra import timed_pair, toppra_plan, waypoints  # noqa: E402
+from trajgen import scurve  # noqa: E402
 from trajgen.robot import load_robot  # noqa: E402
 from trajgen.timing import _hold_segments, _plan_jerk_limited, within_brackets  # noqa: E402
 
@@ -77,6 +78,95 @@ def ruckig_move(p0, p1, vmax, amax, jmax):
     if Ruckig(J).calculate(inp, out) not in (Result.Working, Result.Finished):
         raise RuntimeError("ruckig refused a rest-to-rest move")
     return out.duration
+
+
+def envelope(a0, vmax, amax, jmax, dt, n):
+    """Distance (rad) (n,) covered by t = 0, dt, ... of one joint's fastest one-way motion
+    from rest in velocity at acceleration a0 >= 0 (a turn's state leaving it; 0: at
+    rest): Ruckig's velocity interface to vmax at zero acceleration, then vmax.  By the
+    time it has covered any distance, no one-way motion from that state has covered more
+    (its velocity is the most at every instant)."""
+    from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+
+    inp = InputParameter(1)
+    inp.control_interface = ControlInterface.Velocity
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [a0]
+    inp.target_velocity, inp.target_acceleration = [vmax], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [vmax], [amax], [jmax]
+    out = Trajectory(1)
+    if Ruckig(1).calculate(inp, out) not in (Result.Working, Result.Finished):
+        raise RuntimeError("ruckig refused a velocity ramp")
+    pr = out.profiles[0][0]
+    t, j = np.array(pr.t), np.array(pr.j)
+    x, v, a = scurve.phase_states(np.array(0.0), np.array(a0), t, j)
+    start = np.concatenate([[0.0], np.cumsum(t)])
+    tau = np.arange(n) * dt
+    k = np.clip(np.searchsorted(start, tau, side="right") - 1, 0, t.size)
+    jj = np.append(j, 0.0)[k]
+    h = tau - start[k]
+    return x[k] + h * (v[k] + h * (0.5 * a[k] + h * jj / 6.0))
+
+
+def segment_bounds(wp, vmax, amax, jmax, dt=1e-4):
+    """(S,) s: a lower bound on each segment's duration for any plan that keeps every
+    joint one way between waypoints (the bracket guarantee), at rest at the ends: per
+    joint, the fastest it could cover its step leaving and entering the waypoints in
+    their best states (a turn: zero velocity at amax into the step; passing: vmax;
+    the ends: rest), max over the joints.  Each joint alone, the states of neighbouring
+    segments not tied together: a bound, not a plan (to dt)."""
+    K, J = wp.shape
+    d = np.abs(np.diff(wp, axis=0))
+    sgn = np.sign(np.diff(wp, axis=0))
+    turn = np.zeros((K, J), dtype=bool)
+    turn[1:-1] = sgn[:-1] * sgn[1:] < 0
+    rest = np.zeros((K, J), dtype=bool)
+    rest[[0, -1]] = True
+    n = int(np.ceil((1.0 + 2.0 * d.max(initial=0.0) / vmax.min()) / dt)) + 1
+    env = {}
+    for j in range(J):
+        env[j, "rest"] = envelope(0.0, vmax[j], amax[j], jmax[j], dt, n)
+        env[j, "turn"] = envelope(amax[j], vmax[j], amax[j], jmax[j], dt, n)
+        env[j, "pass"] = np.arange(n) * dt * vmax[j]
+    kind = np.where(rest, "rest", np.where(turn, "turn", "pass"))
+    out = np.zeros(K - 1)
+    for k in range(K - 1):
+        for j in range(J):
+            if d[k, j] == 0.0:
+                continue
+            F, B = env[j, kind[k, j]], env[j, kind[k + 1, j]]
+            lo, hi = 0, n - 1          # the most distance in m steps: min_s F(s) + B(m - s)
+            while hi - lo > 1:
+                m = (lo + hi) // 2
+                s = np.arange(m + 1)
+                if (F[s] + B[m - s]).min() >= d[k, j]:
+                    hi = m
+                else:
+                    lo = m
+            out[k] = max(out[k], lo * dt)
+    return out
+
+
+def print_segments(n, wp, vmax, amax, jmax, times):
+    """Per segment (up to 20 waypoints; the sums always): trajgen's time, Ruckig through
+    rest, the lower bound, the joint with the longest rest-to-rest move and how it
+    passes each end (rest, turn, pass)."""
+    T = np.diff(times)
+    rr = np.array([ruckig_move(a, b, vmax, amax, jmax) for a, b in zip(wp, wp[1:])])
+    lb = segment_bounds(wp, vmax, amax, jmax)
+    d = np.diff(wp, axis=0)
+    slow = scurve.rest_to_rest_time(d, vmax, amax, jmax).argmax(axis=1)
+    side = np.sign(d[:-1]) * np.sign(d[1:])
+    how = np.full((len(wp), wp.shape[1]), "rest", dtype=object)
+    how[1:-1] = np.where(side < 0, "turn", np.where(side > 0, "pass", "still"))
+    print(f"{n} waypoints, per segment: {'T':>7} {'ruckig':>7} {'bound':>7} "
+          f"{'/ruckig':>7} {'/bound':>7}  slowest joint, its ends")
+    for k in range(len(T) if len(T) < 20 else 0):
+        j = slow[k]
+        print(f"  {k:>4} {T[k]:>14.3f} {rr[k]:>7.3f} {lb[k]:>7.3f} {T[k] / rr[k]:>7.3f} "
+              f"{T[k] / lb[k]:>7.3f}  {j} {how[k, j]}-{how[k + 1, j]}")
+    print(f"  sum  {T.sum():>14.3f} {rr.sum():>7.3f} {lb.sum():>7.3f} "
+          f"{T.sum() / rr.sum():>7.4f} {T.sum() / lb.sum():>7.4f}  (bound / ruckig "
+          f"{lb.sum() / rr.sum():.4f})")
 
 
 #: bytes written before each cold timing: more than this machine's last-level cache
@@ -108,6 +198,10 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=21, help="runs per timing median")
     ap.add_argument("--moves", type=int, default=300, help="rest-to-rest moves")
     ap.add_argument("--seed", type=int, default=20261215)
+    ap.add_argument("--segments", action="store_true",
+                    help="also print, per segment, trajgen's time against Ruckig through "
+                         "rest and a lower bound for any one-way plan (5 and 20 waypoints; "
+                         "the sums at 100)")
     args = ap.parse_args(argv)
     logging.getLogger("toppra").setLevel(logging.ERROR)
     robot = load_robot(ROBOT)
@@ -134,7 +228,7 @@ def main(argv=None) -> int:
     print(header)
     print("-" * len(header))
     through_ok, cpu5 = True, None
-    compute = []
+    compute, segments = [], []
     for n in CASES:
         wp = waypoints(rng, n, lower, upper)
         ours = lambda: trajgen.plan_times(wp, vmax, amax, "hermite", lower=lower,  # noqa: E731
@@ -149,6 +243,8 @@ def main(argv=None) -> int:
         if not rep.ok or not within_brackets(tr, times, wp):
             raise RuntimeError(f"jerk-limited plan fails its check:\n{rep.table()}")
         through_rest = sum(ruckig_move(a, b, vmax, amax, jmax) for a, b in zip(wp, wp[1:]))
+        if args.segments:
+            segments.append((n, wp, times))
         zero_a = _plan_jerk_limited(wp, vmax, amax, jmax, _hold_segments(wp), 0.5,
                                     None)[2].duration
         hermite = trajgen.plan_times(wp, vmax, amax, "hermite").duration
@@ -179,6 +275,8 @@ def main(argv=None) -> int:
     for n, *r in compute:
         print(f"{n:>9} {r[0]:>9.3f} {r[1]:>8.3f} {r[2]:>10.3f} {r[3]:>9.3f} {r[4]:>10.3f} "
               f"{r[5]:>9.3f}")
+    for n, wp, times in segments:
+        print_segments(n, wp, vmax, amax, jmax, times)
     met = med <= 1.02 and through_ok and max(cpu5) <= 0.1
     print(f"rest-to-rest median {med:.4f} (target <= 1.02); through waypoints / Ruckig "
           f"through rest {'<=' if through_ok else 'NOT all <='} 0.90; compute at 5 "

@@ -581,7 +581,7 @@ def test_timings_are_at_most_those_stored_before_the_boost():
     collinear, still joints, stiff jerk limits, holds, speed < 1; 47 of them re-plan some
     segments, 106 Ruckig refusals among them), against the waypoint times the planner
     gave before the boost of the joint that sets a segment's time (its compute tuning
-    kept those to 1e-12): every plan still proven, at least 40 of them shorter (58
+    kept those to 1e-12): every plan still proven, at least 40 of them shorter (63
     when the boost came), none more than 0.5 % longer (2 of 180 are, by at most 0.2 %:
     a boost that plans but leaves a neighbour slower), and all of them shorter in sum."""
     from trajgen.timing import within_brackets

@@ -8,7 +8,9 @@ A joint passes an inner waypoint in one of three states (signed, rad/s and rad/s
 - turning (its steps on either side have opposite signs): v = 0 with an acceleration of
   up to ``amax`` pointing back into both segments: it arrives braking and leaves speeding
   up, the peak (or trough) of its path, so it never waits at zero acceleration;
-- passing (it keeps its direction): a speed along the motion, zero acceleration.
+- passing (it keeps its direction): a speed along the motion, zero acceleration, or
+  (the joint that sets the time of one segment beside it, below vmax) speeding up
+  into that segment or braking out of it at :data:`PASS_ACCELERATION` x amax.
 
 Each segment is Ruckig's time-synchronised jerk-limited move from the states at its start
 to those at its end: every joint arrives together, as soon as the slowest can.  A joint
@@ -20,7 +22,11 @@ segments beside them are planned again.  Rest to rest is always one way, so this
 
 Starting states: ``amax`` at a turn; at a passing knot min(vmax, 2 sqrt(u_k-1 u_k)), u
 the joint's mean speed over each neighbouring segment when that segment takes its
-rest-to-rest time (the slowest joint's); then, for a joint that will slow down in a
+rest-to-rest time (the slowest joint's); where the joint is that slowest one in one of
+the two segments (it sets that segment's time), the speed from which it could stop within
+the other segment's step less the far knot's state's stopping distance (it waits there),
+at most vmax, and the acceleration above (a boost: its first failure falls back to the
+plain state, not a scaling); then, for a joint that will slow down in a
 segment (see :data:`NEAR_SLOWEST`), scaled so that it could stop from both ends' states
 within the segment's step (:func:`trajgen.scurve.stop_distance`), which spares most of
 the rounds of planning again.  Nothing here is proven: the caller proves the
@@ -146,32 +152,30 @@ def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
         v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
         a[1:-1] = np.where(turn[1:-1], -sgn[:-1] * amax, 0.0)
         # The joint that sets a segment's time passes the knots beside it as fast as it
-        # can while still able to stop within its run (the one-way steps to the knots
-        # where it turns or rests, behind and ahead), speeding up through a knot whose
-        # next segment it sets and braking through one whose last segment it sets.
+        # could still stop within the segment it does not set (it waits there), less
+        # what the far knot's state needs to stop (a turn's acceleration, a speed), at
+        # a knot between two it sets within the shorter step; below vmax speeding up
+        # through a knot into the segment it sets, braking out of one.
         sets = each >= rest                                                   # (S, J)
         after, before = sets[1:] & passing[1:-1], sets[:-1] & passing[1:-1]
         boost = after | before
         boosted = plain = None
         if np.count_nonzero(boost):
-            # room to stop: along the run, and within the segment it does not set, less
-            # what the far knot's state needs there (a turn's acceleration, a speed)
             far = scurve.stop_distance(v, a, amax, jmax, passing)              # (K, J)
-            room = np.minimum(*_run_room(p, passing))
-            side = np.where(after, ad[:-1] - far[:-2], ad[1:] - far[2:])
-            np.minimum(room, np.where(after & before, room, side), out=room)
-            fast = np.minimum(vmax, scurve.stopping_speed(np.maximum(room, 0.0), amax,
-                                                          jmax))
+            room = np.where(after, ad[:-1] - far[:-2], ad[1:] - far[2:])
+            both = after & before
+            np.copyto(room, np.minimum(ad[:-1], ad[1:]), where=both)
+            np.maximum(room, 0.0, out=room)
+            fast = np.minimum(vmax, scurve.stopping_speed(room, amax, jmax))
             boost &= fast > w
             boosted = np.zeros((K, J), dtype=bool)
             boosted[1:-1] = boost
             plain = v.copy()
             w = np.where(boost, fast, w)
-            ramp = np.where(w < vmax, PASS_ACCELERATION * amax, 0.0)
-            ramp *= sgn[1:]
             v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
-            a[1:-1] += np.where(boost & ~before, ramp, 0.0)
-            a[1:-1] -= np.where(boost & ~after, ramp, 0.0)
+            ramp = np.where(boost & (w < vmax) & ~both, PASS_ACCELERATION * amax, 0.0)
+            ramp *= np.where(after, sgn[1:], -sgn[1:])
+            a[1:-1] += ramp
         # A joint well below its segment's slowest will slow down there: it needs room
         # to stop from the states at both ends (the slowest ones hardly slow down).
         slow = each < NEAR_SLOWEST * rest
@@ -191,19 +195,6 @@ def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
             if plain is not None:
                 plain *= g
     return v, a, turn | passing, (boosted, plain)
-
-
-def _run_room(p, passing):
-    """(behind, ahead) (K - 2, J) rad: from each inner knot, the distance back to the
-    last knot before it and on to the next knot after it where the joint does not pass
-    (it turns, rests or keeps still there; passing (K, J), the ends never pass)."""
-    K, J = p.shape
-    at = np.arange(K)[:, None]
-    last = np.maximum.accumulate(np.where(passing, 0, at), axis=0)
-    nxt = np.minimum.accumulate(np.where(passing, K - 1, at)[::-1], axis=0)[::-1]
-    cols = np.arange(J)[None, :]
-    inner = p[1:-1]
-    return (np.abs(inner - p[last[1:-1], cols]), np.abs(p[nxt[1:-1], cols] - inner))
 
 
 def _one_way_failures(d, sgn, v0, a0, v1, a1, t, j, vmax, amax):

@@ -111,29 +111,46 @@ def segment_bounds(wp, vmax, amax, jmax, dt=1e-4):
     """(S,) s: a lower bound on each segment's duration for any plan that keeps every
     joint one way between waypoints (the bracket guarantee), at rest at the ends: per
     joint, the fastest it could cover its step leaving and entering the waypoints in
-    their best states (a turn: zero velocity at amax into the step; passing: vmax;
-    the ends: rest), max over the joints.  Each joint alone, the states of neighbouring
+    their best states, max over the joints.  A turn: zero velocity at amax into the
+    step (:func:`envelope`); the ends: rest; passing: at most c = min(vmax,
+    sqrt(2 amax x)) (x the distance back to where its run one way began and on to where
+    it ends: no motion within amax is faster after or before x), then accelerating at
+    amax up to vmax (jerk ignored there).  Each joint alone, the states of neighbouring
     segments not tied together: a bound, not a plan (to dt)."""
     K, J = wp.shape
-    d = np.abs(np.diff(wp, axis=0))
-    sgn = np.sign(np.diff(wp, axis=0))
+    step = np.diff(wp, axis=0)
+    d, sgn = np.abs(step), np.sign(step)
     turn = np.zeros((K, J), dtype=bool)
     turn[1:-1] = sgn[:-1] * sgn[1:] < 0
-    rest = np.zeros((K, J), dtype=bool)
-    rest[[0, -1]] = True
+    passing = np.zeros((K, J), dtype=bool)
+    passing[1:-1] = sgn[:-1] * sgn[1:] > 0
+    at = np.arange(K)[:, None]
+    last = np.maximum.accumulate(np.where(passing, 0, at), axis=0)
+    nxt = np.minimum.accumulate(np.where(passing, K - 1, at)[::-1], axis=0)[::-1]
+    cols = np.arange(J)[None, :]
+    run = np.minimum(np.abs(wp - wp[last, cols]), np.abs(wp[nxt, cols] - wp))
+    cap = np.minimum(vmax, np.sqrt(2.0 * amax * run))
     n = int(np.ceil((1.0 + 2.0 * d.max(initial=0.0) / vmax.min()) / dt)) + 1
-    env = {}
-    for j in range(J):
-        env[j, "rest"] = envelope(0.0, vmax[j], amax[j], jmax[j], dt, n)
-        env[j, "turn"] = envelope(amax[j], vmax[j], amax[j], jmax[j], dt, n)
-        env[j, "pass"] = np.arange(n) * dt * vmax[j]
-    kind = np.where(rest, "rest", np.where(turn, "turn", "pass"))
+    tau = np.arange(n) * dt
+    rest_env = [envelope(0.0, vmax[j], amax[j], jmax[j], dt, n) for j in range(J)]
+    turn_env = [envelope(amax[j], vmax[j], amax[j], jmax[j], dt, n) for j in range(J)]
+
+    def ends(k, j):
+        if k in (0, K - 1) or not (turn[k, j] or passing[k, j]):
+            return rest_env[j]
+        if turn[k, j]:
+            return turn_env[j]
+        c = cap[k, j]
+        ramp = (vmax[j] - c) / amax[j]
+        return np.where(tau <= ramp, c * tau + 0.5 * amax[j] * tau ** 2,
+                        c * ramp + 0.5 * amax[j] * ramp ** 2 + vmax[j] * (tau - ramp))
+
     out = np.zeros(K - 1)
     for k in range(K - 1):
         for j in range(J):
             if d[k, j] == 0.0:
                 continue
-            F, B = env[j, kind[k, j]], env[j, kind[k + 1, j]]
+            F, B = ends(k, j), ends(k + 1, j)
             lo, hi = 0, n - 1          # the most distance in m steps: min_s F(s) + B(m - s)
             while hi - lo > 1:
                 m = (lo + hi) // 2

@@ -159,30 +159,39 @@ def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
         sets = each >= rest                                                   # (S, J)
         after, before = sets[1:] & passing[1:-1], sets[:-1] & passing[1:-1]
         boost = after | before
-        boosted = plain = None
+        boosted = plain = stop = None
         if np.count_nonzero(boost):
             far = scurve.stop_distance(v, a, amax, jmax, passing)              # (K, J)
             room = np.where(after, ad[:-1] - far[:-2], ad[1:] - far[2:])
             both = after & before
             np.copyto(room, np.minimum(ad[:-1], ad[1:]), where=both)
             np.maximum(room, 0.0, out=room)
-            fast = np.minimum(vmax, scurve.stopping_speed(room, amax, jmax))
+            fast = scurve.stopping_speed(room, amax, jmax)
+            np.minimum(fast, vmax, out=fast)
             boost &= fast > w
             boosted = np.zeros((K, J), dtype=bool)
             boosted[1:-1] = boost
             plain = v.copy()
             w = np.where(boost, fast, w)
             v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
+            # along the motion into the segment it sets, against it out of it
             ramp = np.where(boost & (w < vmax) & ~both, PASS_ACCELERATION * amax, 0.0)
-            ramp *= np.where(after, sgn[1:], -sgn[1:])
+            ramp *= sgn[1:]
+            np.negative(ramp, out=ramp, where=before)
             a[1:-1] += ramp
+            # the stopping distances of these states, for the first round below: a
+            # boosted speed's is its room (where vmax capped it, more than its own)
+            stop = far
+            np.copyto(stop[1:-1], room, where=boost)
         # A joint well below its segment's slowest will slow down there: it needs room
         # to stop from the states at both ends (the slowest ones hardly slow down).
         slow = each < NEAR_SLOWEST * rest
         for _ in range(_PRESCALE_ROUNDS):
-            stop = scurve.stop_distance(v, a, amax, jmax, passing)          # (K, J)
+            if stop is None:
+                stop = scurve.stop_distance(v, a, amax, jmax, passing)      # (K, J)
             need = stop[:-1] + stop[1:]
-            over = slow & (need > ad)
+            stop = None
+            over = slow & (need > ad * (1.0 + 1e-12))
             if not np.count_nonzero(over):
                 break
             f = np.where(over, np.sqrt(ad / need), 1.0)

@@ -111,15 +111,17 @@ def stop_distance(speed, acceleration, amax, jmax, moving=None):
 
 def stopping_speed(distance, amax, jmax):
     """Largest speed (rad/s, >= 0) at zero acceleration from which a joint stops within
-    |distance| (rad) under amax and jmax: the inverse of :func:`stop_distance`'s first
-    form, w t(w) / 2 = distance (w^1.5 / sqrt(jmax) for a short pulse, w^2 / 2 amax +
-    w amax / 2 jmax for a long one).  Broadcasts."""
+    |distance| (rad) under amax and jmax (positive): the inverse of
+    :func:`stop_distance`'s first form, w t(w) / 2 = distance (w^1.5 / sqrt(jmax) for a
+    short pulse, w^2 / 2 amax + w amax / 2 jmax for a long one).  Broadcasts."""
     R = np.abs(distance)
-    with np.errstate(all="ignore"):
-        w0 = amax * amax / jmax                     # the longest short pulse's change
-        short = np.cbrt(R * np.sqrt(jmax)) ** 2
-        long_ = 0.5 * (np.sqrt(w0 * w0 + 8.0 * amax * R) - w0)
-        return np.where(short <= w0, short, long_)
+    w0 = amax * amax / jmax                         # the longest short pulse's change
+    short = np.cbrt(R * R * jmax)
+    long_ = np.sqrt(w0 * w0 + 8.0 * amax * R)
+    long_ -= w0
+    long_ *= 0.5
+    return np.where(short <= w0, short, long_)
+
 
 # ---------------------------------------------------------------------------- roots
 def _increasing_root(F, lo, hi, *args, guess=None):

@@ -20,24 +20,32 @@ per joint of 5-10 x its acceleration limit (drawn once, fixed seed).
    5 waypoints.  Every plan passes the exact checker (limits, jerk, no acceleration
    jumps) and the exact waypoint-bracket check before it counts.
 
-    python benchmarks/bench_jerk.py [--runs N] [--moves N] [--seed S]
+    python benchmarks/bench_jerk.py [--runs N] [--moves N] [--seed S] [--segments]
+
+--segments also prints, per segment (5 and 20 waypoints; the sums at 100), trajgen's
+time, Ruckig's through rest and a lower bound for any plan that keeps every joint one way
+between waypoints (:func:`segment_bounds`), and the joint that sets the segment's time.
+The limits are read from configs/robots/wx250s.toml.
 
 Compute is also timed with both in the same cache state: each right after a call of its
 own (warm) and each right after a 64 MB write (cold); the alternation above lets
 TOPP-RA find the caches as it left them (trajgen's plan is small) and trajgen find them
 emptied by TOPP-RA.
 
-Measured (Ruckig 0.19.4, 2-CPU machine at load 7-12 from other jobs; five runs, four of
-the code before the compute tuning interleaved): rest to rest 1.000000 median and worst;
-through waypoints / Ruckig through rest 0.878, 0.873, 0.861 at 5, 20, 100 (/ zero
-acceleration 0.931, 0.897, 0.886; the code before gives the same plans); compute at 5
-waypoints / TOPP-RA in CPU time 0.105-0.119 alternating, median 0.113 (the code before:
-0.136-0.153, median 0.144), 0.068-0.099 warm (median 0.076), 0.107-0.137 cold (median
-0.115): the 0.1 target met warm only (wall times at that load swing 0.04-0.12, before
-0.07-0.19). At 20 and 100 waypoints 0.04-0.05 x and 0.02 x.
-After the check's report was skipped for clean plans (i21-compute2; five runs interleaved
-with main's code at load ~4): CPU warm 0.062 (main 0.068), cold 0.104 (main 0.109),
-alternating 0.089-0.107, median 0.100 (main 0.095-0.108, median 0.098: within the spread).
+Measured on the shipped limits (the torque rule of issue 20: shoulder 0.689 rad/s, 2.63
+rad/s^2; Ruckig 0.19.4, 2-CPU machine at load 7-8 from other jobs; branch i21-through):
+rest to rest 1.000000 median and worst; through waypoints / Ruckig through rest 0.888,
+0.906, 0.896 at 5, 20, 100 (main before the boost of the joint that sets a segment's
+time: 0.904, 0.906, 0.897; / zero acceleration 0.947, 0.929, 0.924); the lower bound
+for one-way plans / Ruckig through rest 0.885, 0.897, 0.890, so the 0.90 target has at
+most 0.3 % to spare at 20 waypoints for any one-way plan on this draw.  Compute at 5
+waypoints / TOPP-RA in CPU time alternating 0.096 (main in the same half hour 0.105),
+warm 0.082 (0.057), cold 0.108 (0.105): single runs at that load, within the spread of
+eight alternating timings of each (median 0.111 against main's 0.104, 0.091-0.121
+between them).  At 20 and 100 waypoints 0.04 x and 0.02 x.
+Before issue 20's limits (shoulder 2.51 rad/s, 4.8 rad/s^2): through rest 0.878, 0.873,
+0.861 (/ zero acceleration 0.931, 0.897, 0.886); compute at 5 waypoints 0.088-0.113 x
+in CPU time alternating (i21-compute, i21-compute2; docs/jerk-timing.md).
 """
 
 from __future__ import annotations

@@ -212,7 +212,8 @@ def plan(positions: ArrayLike, max_velocity: ArrayLike, max_acceleration: ArrayL
     max_jerk (rad/s^3, scalar or (J,), positive and finite; kind = "hermite" only):
     :func:`trajgen.jerk_timing.plan_through`: a joint that turns at a waypoint passes it
     at zero velocity with up to max_acceleration pointing back into both segments, one
-    that keeps its direction passes it moving at zero acceleration, and each segment is
+    that keeps its direction passes it moving (at zero acceleration, or speeding up into /
+    braking out of the segment beside it whose time it sets), and each segment is
     Ruckig's time-synchronised jerk-limited move between those states (states scaled
     down where a joint would not move one way); the acceleration is continuous
     everywhere, |jerk| <= max_jerk, and each joint moves monotonically between waypoints.

@@ -39,10 +39,10 @@ rest to rest 1.000000 median and worst; through waypoints / Ruckig through rest 
 time: 0.904, 0.906, 0.897; / zero acceleration 0.947, 0.929, 0.924); the lower bound
 for one-way plans / Ruckig through rest 0.885, 0.897, 0.890, so the 0.90 target has at
 most 0.3 % to spare at 20 waypoints for any one-way plan on this draw.  Compute at 5
-waypoints / TOPP-RA in CPU time alternating 0.096 (main in the same half hour 0.105),
-warm 0.082 (0.057), cold 0.108 (0.105): single runs at that load, within the spread of
-eight alternating timings of each (median 0.111 against main's 0.104, 0.091-0.121
-between them).  At 20 and 100 waypoints 0.04 x and 0.02 x.
+waypoints / TOPP-RA in CPU time, two runs each alternating with main's code at load 4-7:
+alternating 0.107, 0.094 (main 0.097, 0.093), warm 0.091, 0.065 (0.059, 0.066), cold
+0.123, 0.111 (0.104, 0.101): about 5 % slower than main (the boost's array block).  At 20
+and 100 waypoints 0.04 x and 0.02 x.
 Before issue 20's limits (shoulder 2.51 rad/s, 4.8 rad/s^2): through rest 0.878, 0.873,
 0.861 (/ zero acceleration 0.931, 0.897, 0.886); compute at 5 waypoints 0.088-0.113 x
 in CPU time alternating (i21-compute, i21-compute2; docs/jerk-timing.md).

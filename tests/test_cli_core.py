@@ -70,7 +70,8 @@ def test_limit_example_reports_the_position_violation():
     rows = json.loads(out)["violations"]
     pos = [r for r in rows if r["kind"] == "position"]
     assert pos and pos[0]["joint"] == "elbow"
-    assert pos[0]["bound"] == pytest.approx(1.60570) and pos[0]["value"] > 1.6057
+    upper = load_robot(ROOT / "configs" / "robots" / "wx250s.toml").upper[2]   # elbow
+    assert pos[0]["bound"] == pytest.approx(upper) and pos[0]["value"] > upper
     code, out, _ = run_cli("check", MOTIONS / "elbow_limit.toml")
     assert code == 1 and "position" in out and "elbow" in out
 

@@ -294,7 +294,7 @@ def test_a_setpoint_beyond_the_ctrlrange_is_refused_naming_the_joint(tmp_path, c
     robot = _wx250s_copy(
         tmp_path,
         lambda x: x.replace('ctrlrange="-1.88496 1.98968"', 'ctrlrange="0 1.98968"'),
-        lambda t: t.replace("lower = -1.88496          # -108 deg", "lower = 0.0"))
+        lambda t: re.sub(r'(name = "shoulder"\nlower = )\S+', r"\g<1>0.0", t))
     motion = _motion(tmp_path, robot, [(0, [0, 0.3, 0, 0, 0, 0]), (1.5, [0, 0, 0, 0, 0, 0])])
     code = main(["run", str(motion), "--no-plot", "--log", str(tmp_path / "r.csv")])
     err = capsys.readouterr().err.strip().splitlines()

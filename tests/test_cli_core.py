@@ -30,13 +30,16 @@ def test_robot_config_is_the_widowx_250():
     robot = load_robot(ROBOT)
     assert robot.joint_names == ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle",
                                  "wrist_rotate")
-    np.testing.assert_allclose(np.degrees(robot.upper), [180, 114, 92, 180, 123, 180],
+    # the published ranges are the servos' (their Min/Max Position Limit); the joint
+    # limits are inside them by the range rule's margins (trajgen.range_rule)
+    lower, upper = (np.array(x) for x in zip(*(j.servo.range for j in robot.joints)))
+    np.testing.assert_allclose(np.degrees(upper), [180, 114, 92, 180, 123, 180], atol=0.1)
+    np.testing.assert_allclose(np.degrees(lower), [-180, -108, -123, -180, -100, -180],
                                atol=0.1)
-    np.testing.assert_allclose(np.degrees(robot.lower), [-180, -108, -123, -180, -100, -180],
-                               atol=0.1)
-    # every joint limit maps inside the servo's 0..4095 position range
+    assert (lower < robot.lower).all() and (robot.upper < upper).all()
+    # every servo range maps inside the servo's 0..4095 position range
     for joint in robot.joints:
-        for angle in (joint.lower, joint.upper):
+        for angle in joint.servo.range:
             ticks = joint.servo.offset + joint.servo.direction * angle * 4096 / (2 * np.pi)
             assert 0 <= round(ticks) <= 4095, (joint.name, angle, ticks)
     assert [j.servo.id for j in robot.joints] == [1, 2, 4, 6, 7, 8]
@@ -317,7 +320,7 @@ def test_unreadable_and_missing_files(tmp_path):
     (("max_velocity = 1.28", "max_velocity = -1.0"), ["joints[0].max_velocity", "positive"]),
     (('name = "waist"', 'name = "shoulder"'), ["joints[1].name", "listed twice"]),
     (("id = 2,", "id = 1,"), ["joints[1].servo.id", "listed twice"]),
-    (("lower = -3.14             # -179.9 deg", "lower = 4.0"), ["joints[0].lower", "below"]),
+    (("lower = -3.023  ", "lower = 4.0  "), ["joints[0].lower", "below"]),
     (("max_acceleration = 6.56", 'max_acceleration = "high"'),
      ["joints[0].max_acceleration", "a number"]),
 ])

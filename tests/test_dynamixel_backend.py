@@ -16,6 +16,7 @@ from trajgen.backends import get_backend
 from trajgen.backends.dynamixel import (RAD_PER_TICK, BusBudget, DynamixelBackend, TickMap,
                                         decode_hardware_error, open_port)
 from trajgen.errors import BackendError, ConfigError
+from trajgen.range_rule import servo_range
 from trajgen.robot import Bus, Joint, Servo, load_robot
 
 ROBOT = "configs/robots/wx250s.toml"
@@ -51,7 +52,12 @@ def test_registered_and_open_configures_every_servo(robot, bus):
     assert get_backend("dynamixel") is DynamixelBackend
     with _backend(robot, bus, return_delay_us=0) as arm:
         assert arm.fast_read and arm.firmware == dict.fromkeys(IDS, 48)
-        lo, hi = arm.ticks.tick_range(robot.lower, robot.upper)
+        # the servos' range (the config's servo.range, wider than the joint limits by the
+        # range rule's margins: trajgen.range_rule), which the feed-forward's goals use
+        lower, upper = servo_range(robot)
+        assert (lower < robot.lower).all() and (upper > robot.upper).all()
+        lo, hi = arm.ticks.tick_range(lower, upper)
+        np.testing.assert_allclose(arm.servo_range(), (lower, upper), atol=RAD_PER_TICK / 2)
         for k, i in enumerate(IDS):
             s = bus.servo(i)
             assert s.torque
@@ -202,10 +208,10 @@ def test_every_setpoint_inside_the_joint_range_maps_inside_its_ticks(offset, dir
 
 
 def test_setpoints_at_the_joint_limits_are_sent(robot, bus):
-    # waist upper 3.14 rad is tick 4094.96: rounded inwards the limit was 4094 and the
-    # setpoint (tick 4095) a fault
+    # the waist's servo range ends at 3.14 rad, tick 4094.96: rounded inwards the limit
+    # was 4094 and a setpoint there (tick 4095) a fault
     with _backend(robot, bus, return_delay_us=0) as arm:
-        for limit in (robot.upper, robot.lower):
+        for limit in servo_range(robot)[::-1]:
             arm.read()
             assert arm.write(np.asarray(limit, dtype=float)).ok
             assert not arm.read().fault

@@ -220,7 +220,7 @@ def test_a_tolerance_within_range_still_works(capsys):
      "joints[0].max_velocity"),
     (WAIST_LIMITS, f"max_velocity = {WAIST['max_velocity']!r}\nmax_acceleration = 1e-300",
      "joints[0].max_acceleration"),
-    ("lower = -3.14             # -179.9 deg", "lower = -1e300", "joints[0].lower"),
+    ("lower = -3.023  ", "lower = -1e300  ", "joints[0].lower"),
 ])
 def test_a_bad_robot_config_value_names_its_file_and_key(tmp_path, old, new, key, capsys):
     robot = robot_file(tmp_path, old, new)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from test_torque_rule import B, F, IA, IYY, L, M, _live, pendulum
-from trajgen.range_rule import HEADROOM, RangeModel
+from trajgen.range_rule import HEADROOM, RangeModel, servo_range
 from trajgen.robot import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,6 +54,14 @@ def test_every_shipped_robot_keeps_its_range_rule(config):
     model = RangeModel(robot)
     b = model.mujoco()
     assert b.ok.all(), b.breaches()
+    # on a bus: each servo's range in the config (its Min/Max Position Limit), which is
+    # the MJCF's ctrlrange in Position mode (a multi-turn servo has none)
+    bus = model.dynamixel()
+    assert bus.ok.all(), bus.breaches()
+    lo, hi = servo_range(robot)
+    position = np.isfinite(lo)
+    np.testing.assert_array_equal(lo[position], model.ctrlrange[0][position])
+    np.testing.assert_array_equal(hi[position], model.ctrlrange[1][position])
     # a limit put back at the ctrlrange (the shipped limits before the rule) breaks it
     # wherever the offset there is not 0
     lo, hi = model.ctrlrange

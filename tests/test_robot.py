@@ -151,7 +151,28 @@ BAD = [
     ("[buses.left]", "[bus]\n[buses.left]", "bus", "[bus] and [buses] both given"),
     ("baud = 57600", "baud = 12", "buses.right.baud", "out of range"),
     ("[model]", 'mode = 1\n[model]', "mode", "unknown key"),
+    # a servo's range (its Min/Max Position Limit) holds the joint's [-1, 1]
+    ('id = 1, model = "XM430-W350" }', 'id = 1, model = "XM430-W350", range = [-0.5, 1.2] }',
+     "joints[0].servo.range", "does not hold the joint's range [-1, 1] rad"),
+    ('id = 1, model = "XM430-W350" }', 'id = 1, model = "XM430-W350", range = [1.2, -1.2] }',
+     "joints[0].servo.range", "not a range"),
+    ('id = 1, model = "XM430-W350" }', 'id = 1, model = "XM430-W350", range = [-1.2] }',
+     "joints[0].servo.range", "not a range"),
+    ('id = 1, model = "XM430-W350" }', 'id = 1, model = "XM430-W350", range = "wide" }',
+     "joints[0].servo.range", "not a range"),
+    ("goal_current = 300", "goal_current = 300, range = [-1.2, 1.2]",
+     "joints[1].servo.range", "not used in mode 'current_position'"),
+    ('id = 1, model = "XM430-W350" }', 'id = 1, model = "XM430-W350", range = [-1.2, 9e5] }',
+     "joints[0].servo.offset", "outside the servo's"),
 ]
+
+
+def test_a_servo_range_is_read_and_defaults_to_the_joint_range(tmp_path):
+    robot = load_robot(_write(tmp_path, TWO_BUSES.replace(
+        'id = 1, model = "XM430-W350" }', 'id = 1, model = "XM430-W350", range = [-1.2, 1.5] }',
+        1)))
+    assert robot.joints[0].servo.range == (-1.2, 1.5)
+    assert robot.joints[1].servo.range is None
 
 
 @pytest.mark.parametrize("old, new, key, words", BAD,

@@ -3,7 +3,7 @@
 The feed-forward sends plan + offset (:mod:`trajgen.feedforward`), and refuses a motion
 whose setpoint leaves the servo's range (MuJoCo: the position actuator's ctrlrange / gear;
 a Dynamixel servo in Position mode: its Min/Max Position Limit, which the backend sets to
-the joint's range).  A goal at a joint limit that gravity loads outwards needs a setpoint
+the servo's ``range`` in the robot config, by default the joint's range).  A goal at a joint limit that gravity loads outwards needs a setpoint
 beyond the limit, so a limit at the servo's range refuses goals inside the limits.  The
 rule: each end of each joint's range is inside the servo's range by the largest offset a
 motion inside the limits can need there,
@@ -29,7 +29,9 @@ the gravity it holds), so the margin at the end bounds the setpoints near it too
 offset's slew and lag (:mod:`trajgen.feedforward`) average raw offsets, never beyond them.
 
 The rule: ``servo_lower + margin(lower) <= lower`` and ``upper <= servo_upper -
-margin(upper)``.  :meth:`RangeBudget.allowed` gives the limits that keep it (rounded
+margin(upper)``, on MuJoCo (:meth:`RangeModel.mujoco`) and on a servo chain
+(:meth:`RangeModel.dynamixel`: the servo's ``range`` in the robot config, which the
+Dynamixel backend writes as its Min/Max Position Limit).  :meth:`RangeBudget.allowed` gives the limits that keep it (rounded
 inwards to :data:`DIGITS` decimals); ``trajgen identify`` prints it and never recommends
 a limit outside it.
 """
@@ -168,12 +170,38 @@ class RangeModel:
         return self.budget(*self.ctrlrange, self.mujoco_gain, self.mujoco_velocity,
                            range_name="ctrlrange")
 
-    def dynamixel(self, servo_lower, servo_upper) -> RangeBudget:
-        """The rule on a servo chain: its Min/Max Position Limit (J,) rad, the config's
-        stiffness (the MJCF's gain where it gives none), the servo's velocity
-        feed-forward at its factory 0 (the position loop carries all the damping) and
-        half a tick of Goal Position rounding."""
+    def dynamixel(self, servo_lower=None, servo_upper=None) -> RangeBudget:
+        """The rule on a servo chain: its Min/Max Position Limit (J,) rad (default: the
+        config's, :func:`servo_range`), the config's stiffness (the MJCF's gain where it
+        gives none), the servo's velocity feed-forward at its factory 0 (the position
+        loop carries all the damping) and half a tick of Goal Position rounding."""
+        if servo_lower is None or servo_upper is None:
+            servo_lower, servo_upper = servo_range(self.robot)
         k = np.asarray(self.robot.stiffness, dtype=float)
         k = np.where(np.isfinite(k), k, self.mujoco_gain)
         return self.budget(servo_lower, servo_upper, k, self.torque.damping,
                            rounding=HALF_TICK, range_name="Min/Max Position Limit")
+
+
+def servo_range(robot) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) (J,) rad: the goals each joint's servo takes as the config sets it
+    (Position mode: its ``servo.range``, else the joint's range; -inf/inf in the
+    multi-turn modes, whose +-256 turns no joint reaches, and for a joint without a
+    servo)."""
+    lo, hi = [], []
+    for j in robot.joints:
+        if j.servo is None or j.servo.mode != "position":
+            lo.append(-np.inf)
+            hi.append(np.inf)
+        else:
+            a, b = j.servo.range or (j.lower, j.upper)
+            lo.append(a)
+            hi.append(b)
+    return np.array(lo, dtype=float), np.array(hi, dtype=float)
+
+
+def allowed_limits(*budgets: RangeBudget) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) (J,) rad: the limits that keep the rule of every budget (each one's
+    :meth:`RangeBudget.allowed`, the innermost)."""
+    pairs = [b.allowed() for b in budgets]
+    return (np.max([p[0] for p in pairs], axis=0), np.min([p[1] for p in pairs], axis=0))

@@ -40,7 +40,10 @@ joint outright.
 
 A servo may run in another operating mode: ``mode = "position"`` (the default),
 ``"extended_position"`` (multi-turn) or ``"current_position"`` (current-based position,
-with ``goal_current`` in mA, as grippers and compliant joints use).
+with ``goal_current`` in mA, as grippers and compliant joints use).  In Position mode its
+``range = [min, max]`` (rad, holding the joint's [lower, upper]; default the joint's own)
+is the Min/Max Position Limit the Dynamixel backend sets: the goals it takes, plan +
+feed-forward offset (see :mod:`trajgen.range_rule`).
 
 A robot on several buses (one adapter per arm) names them instead of one ``[bus]``::
 
@@ -133,6 +136,9 @@ class Servo:
     direction: int = 1
     mode: str = "position"              #: one of SERVO_MODES
     goal_current: float | None = None   #: mA, for mode "current_position" only
+    #: rad: (min, max) of the goals the servo takes in Position mode, its Min/Max Position
+    #: Limit (None: the joint's [lower, upper]); it holds the joint's range
+    range: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -341,7 +347,7 @@ _MODEL_KEYS = {"mjcf", "joint_prefix", "keyframe", "tool_site"}
 _JOINT_KEYS = {"name", "lower", "upper", "max_velocity", "max_acceleration", "servo",
                "path_tolerance", "goal_tolerance", "mjcf_joint", "bus", "max_jerk",
                "max_acceleration_jump", "stiffness"}
-_SERVO_KEYS = {"id", "model", "offset", "direction", "mode", "goal_current"}
+_SERVO_KEYS = {"id", "model", "offset", "direction", "mode", "goal_current", "range"}
 
 
 def check_limit(value: Any, kind: str, *, file: Any = None, key: str | None = None
@@ -514,12 +520,34 @@ def _servo(st: Table, seen_ids: dict[int, str], lower: float, upper: float,
     if not -lim <= offset <= lim:
         raise st.error("offset", offset, "out of the servo's tick range",
                        f"ticks in [{-lim:,}, {lim:,}] (2048: the middle of one turn)")
-    ends = [offset + direction * _TICKS_PER_RAD * q for q in (lower, upper)]
+    span = _servo_range(st, lower, upper, mode)
+    low, high = (lower, upper) if span is None else span
+    ends = [offset + direction * _TICKS_PER_RAD * q for q in (low, high)]
     if not all(-lim - 0.5 <= e <= lim + 0.5 for e in ends):
-        raise st.error("offset", offset, f"puts the joint range [{lower:g}, {upper:g}] rad "
+        raise st.error("offset", offset, f"puts the joint range [{low:g}, {high:g}] rad "
                        f"at ticks [{min(ends):.0f}, {max(ends):.0f}], outside the servo's",
                        f"a joint range within ticks [{-lim:,}, {lim:,}]")
-    return Servo(sid, st.string("model"), offset, direction, mode, goal_current)
+    return Servo(sid, st.string("model"), offset, direction, mode, goal_current, span)
+
+
+def _servo_range(st: Table, lower: float, upper: float,
+                 mode: str) -> tuple[float, float] | None:
+    """A servo's ``range = [min, max]`` rad (its Min/Max Position Limit in Position mode),
+    which must hold the joint's [lower, upper]; None when not given."""
+    if not st.has("range"):
+        return None
+    value = st.raw("range")
+    if mode != "position":
+        raise st.error("range", value, f"a servo range is Position mode's Min/Max Position "
+                       f"Limit, not used in mode {mode!r}", 'mode = "position", or no range')
+    pair = ([finite_number(x) for x in value] if isinstance(value, list) else [])
+    if len(pair) != 2 or None in pair or not pair[0] < pair[1]:
+        raise st.error("range", value, "not a range", "[min, max] in rad, min < max")
+    lo, hi = float(pair[0]), float(pair[1])
+    if lo > lower or hi < upper:
+        raise st.error("range", value, f"does not hold the joint's range [{lower:g}, "
+                       f"{upper:g}] rad", f"min <= {lower:g} and max >= {upper:g}")
+    return lo, hi
 
 
 def load_robot(path: str | Path) -> Robot:

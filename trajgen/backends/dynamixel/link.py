@@ -9,8 +9,8 @@ tells name the joint (and the bus, on a robot with several).
 
 Operating modes (the joint's ``servo.mode``):
 
-* ``position``: Operating Mode 3, Min/Max Position Limit (52/48) set to the joint's range
-  rounded to the nearest ticks; a range that does not fit the model's Position range
+* ``position``: Operating Mode 3, Min/Max Position Limit (52/48) set to the servo's
+  ``range`` (default the joint's range) rounded to the nearest ticks; a range that does not fit the model's Position range
   (0..4095) is a config error suggesting ``extended_position``;
 * ``extended_position``: Operating Mode 4, goals within +-1,048,575 ticks (about +-256
   turns), the position limits unused;
@@ -99,12 +99,13 @@ class LinkSettings:
 def servo_modes(joints: Sequence[Joint], indices: Sequence[int], models: Sequence[ModelInfo],
                 ticks: TickMap, source) -> tuple[np.ndarray, np.ndarray, list[int | None]]:
     """(tick_lo, tick_hi, goal_current) of joints ``indices`` (robot joint order) from
-    their ``servo.mode``: position limits in ticks (the joint's range in Position mode,
-    the Extended Position goal range otherwise) and Goal Current in the model's units
+    their ``servo.mode``: position limits in ticks (the servo's ``range`` in Position mode,
+    the joint's range where it gives none; the Extended Position goal range otherwise) and Goal Current in the model's units
     (None but in current-based position mode).  A ConfigError at
     ``joints[i].servo.mode`` / ``.goal_current`` for what the model cannot do."""
-    lower = np.array([joints[i].lower for i in indices])
-    upper = np.array([joints[i].upper for i in indices])
+    spans = [joints[i].servo.range or (joints[i].lower, joints[i].upper) for i in indices]
+    lower = np.array([a for a, _ in spans])
+    upper = np.array([b for _, b in spans])
     lo, hi = ticks.tick_range(lower, upper)
     tick_lo, tick_hi = lo.copy(), hi.copy()
     currents: list[int | None] = []
@@ -117,10 +118,13 @@ def servo_modes(joints: Sequence[Joint], indices: Sequence[int], models: Sequenc
         if mode == "position":
             first, last = m.position_range
             if lo[k] < first or hi[k] > last:
+                what = "servo range" if servo.range is not None else "range"
                 raise ConfigError(
-                    f"joint {j.name!r}: its range [{j.lower:g}, {j.upper:g}] rad is ticks "
+                    f"joint {j.name!r}: its {what} [{lower[k]:g}, {upper[k]:g}] rad is ticks "
                     f"{int(lo[k])}..{int(hi[k])}, outside Position mode's {first}..{last}",
-                    file=source, key=f"{key}.mode", value=mode,
+                    file=source, key=f"{key}.range" if servo.range is not None
+                    else f"{key}.mode", value=list(servo.range) if servo.range is not None
+                    else mode,
                     expected='mode = "extended_position" (multi-turn), or a range and '
                              "offset within one turn")
         else:

@@ -211,6 +211,9 @@ def test_cli_writes_a_config_load_robot_reads(tmp_path):
         assert (joint.max_velocity, joint.max_acceleration, joint.path_tolerance,
                 joint.goal_tolerance) == (rec["max_velocity"], rec["max_acceleration"],
                                           rec["path_tolerance"], rec["goal_tolerance"])
+        # the shipped limits keep the range rule: recommended as they are
+        assert (joint.lower, joint.upper) == (rec["lower"], rec["upper"])
+        assert measured["range"]["range_name"] == "ctrlrange"
     untouched = robot.joints[robot.joint_names.index("elbow")]
     assert untouched.stiffness is None
     # and the human table
@@ -366,3 +369,68 @@ def test_identify_with_emulate_starts_the_robots_emulator_and_finds_no_spring():
     assert body["backend"] == "dynamixel"
     shoulder = body["joints"]["shoulder"]
     assert shoulder["stiffness"] is None and "no sag" in shoulder["note"]
+
+
+def _limits_back_at_the_servo_range(tmp_path, joint: str) -> Path:
+    """A copy of wx250s.toml with ``joint``'s limits back at its servo range (the MJCF's
+    ctrlrange, as before the range rule) and no servo ``range`` of its own."""
+    robot = load_robot(WX)
+    lo, hi = robot.joints[robot.joint_names.index(joint)].servo.range
+    text = WX.read_text().replace('mjcf = "../../sim/models/', f'mjcf = "{ROOT}/sim/models/')
+    text, n = re.subn(rf'(name = "{joint}"\nlower = )\S+(.*\nupper = )\S+',
+                      rf"\g<1>{lo!r}\g<2>{hi!r}", text)
+    text = text.replace(f", range = [{lo:g}, {hi:g}] }}", " }", 1)
+    assert n == 1
+    path = tmp_path / "wx250s_old.toml"
+    path.write_text(text)
+    return path
+
+
+def test_identify_recommends_limits_inside_the_range_rule_and_writes_them(tmp_path):
+    # the elbow's limits back at the ctrlrange: a goal there asks a setpoint beyond it
+    old = _limits_back_at_the_servo_range(tmp_path, "elbow")
+    out_path = tmp_path / "new.toml"
+    out = _trajgen("identify", old, "--joints", "elbow", "--levels", "0.25", "-o", out_path,
+                   "--json")
+    assert out.returncode == 0, out.stderr
+    body = json.loads(out.stdout)["joints"]["elbow"]
+    g, rec = body["range"], body["recommended"]
+    assert (g["lower"], g["upper"]) == (-2.14675, 1.6057) and g["range_name"] == "ctrlrange"
+    assert g["margin_lower"] > 0.05 and g["margin_upper"] > 0.05
+    assert rec["lower"] == g["allowed_lower"] >= g["servo_lower"] + g["margin_lower"]
+    assert rec["upper"] == g["allowed_upper"] <= g["servo_upper"] - g["margin_upper"]
+    new = load_robot(out_path)
+    elbow = new.joint_names.index("elbow")
+    assert (new.lower[elbow], new.upper[elbow]) == (rec["lower"], rec["upper"])
+    from trajgen.range_rule import RangeModel
+    assert RangeModel(new).mujoco().ok.all()
+    table = _trajgen("identify", old, "--joints", "elbow", "--levels", "0.25", "--quiet")
+    assert table.returncode == 0, table.stderr
+    assert re.search(r"elbow: range rule: the largest feed-forward offset at lower / upper "
+                     r"0\.\d{4} / 0\.\d{4} rad, inside its ctrlrange \[-2\.146\d, 1\.6057\]; "
+                     rf"allows lower {rec['lower']:g}, upper {rec['upper']:g}", table.stdout), \
+        table.stdout
+
+
+def test_on_a_bus_the_rule_is_the_servos_range_and_an_inset_keeps_it(tmp_path):
+    # a servo without its own range has the joint's as its Min/Max Position Limit: the
+    # rule fails at every loaded end, and the inset recommended brings the range along
+    from trajgen.identify import JointResult, apply_range_rule
+    from trajgen.range_rule import RangeModel
+
+    old = load_robot(_limits_back_at_the_servo_range(tmp_path, "elbow"))
+    backend = DynamixelBackend(old, rate_hz=200, port=str(tmp_path / "no-such-tty"))
+    results = [JointResult(n) for n in old.joint_names]
+    apply_range_rule(old, RangeModel(old), results, [2], backend)
+    g, rec = results[2].range, results[2].recommended
+    assert g["range_name"] == "Min/Max Position Limit"
+    assert g["servo_lower"] == pytest.approx(-2.14675, abs=1e-3)     # to the tick
+    assert rec["lower"] > g["servo_lower"] + g["margin_lower"]
+    assert rec["servo_range"] == [-2.14675, 1.6057]
+    # the shipped config gives the range: nothing to bring
+    shipped = load_robot(WX)
+    results = [JointResult(n) for n in shipped.joint_names]
+    apply_range_rule(shipped, RangeModel(shipped),
+                     results, [2], DynamixelBackend(shipped, rate_hz=200, port="/dev/null"))
+    assert "servo_range" not in results[2].recommended
+    assert results[2].recommended["lower"] == shipped.lower[2]

@@ -55,6 +55,7 @@ from trajgen.piecewise import PiecewiseCubic
 from trajgen.robot import DEFAULT_JERK_PER_S, TOLERANCE_RANGE, Robot
 from trajgen.stream import StreamResult, StreamStats, Streamer
 from trajgen.timing import plan
+from trajgen.range_rule import RangeModel
 from trajgen.torque_rule import TorqueModel, round_down, round_down_figures
 
 #: How a level the feed-forward refused (its torque beyond the servo's) is reported
@@ -299,13 +300,18 @@ class JointResult:
     #: "need", "limit", "share", and the limits it allows ("max_velocity",
     #: "max_acceleration")
     torque: dict = field(default_factory=dict)
+    #: the range rule (:mod:`trajgen.range_rule`) at the config's limits, rad: "lower",
+    #: "upper", the servo range it is measured against ("servo_lower", "servo_upper",
+    #: "range_name"), the margins ("margin_lower", "margin_upper") and the limits it
+    #: allows ("allowed_lower", "allowed_upper")
+    range: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"stiffness": self.stiffness, "method": self.method, "note": self.note,
                 "model_stiffness": self.model_stiffness,
                 "friction_band": self.friction_band, "levels": self.levels,
                 "tracked_level": self.tracked_level, "recommended": self.recommended,
-                "torque": self.torque}
+                "torque": self.torque, "range": self.range}
 
 
 @dataclass
@@ -538,6 +544,33 @@ def apply_torque_rule(robot: Robot, model, results: list[JointResult], which) ->
             rec[key] = float(min(rec.get(key, math.inf), value))
 
 
+def apply_range_rule(robot: Robot, model: RangeModel, results: list[JointResult], which,
+                     backend: Backend) -> None:
+    """The range rule (:mod:`trajgen.range_rule`) at the robot's limits, into each
+    measured joint's ``range``, against the servo range of the backend measured on (a
+    servo chain's Min/Max Position Limit, else MuJoCo's ctrlrange); the recommended
+    lower and upper are the limits it allows (never outside them).  On a chain, a joint
+    inset whose servo gives no ``range`` (so its Min/Max Position Limit is its joint
+    range, and would move in with it) gets ``servo_range``: the range it has now."""
+    bus = callable(getattr(backend, "servo_range", None))
+    budget = model.dynamixel(*backend.servo_range()) if bus else model.mujoco()
+    lo, hi = budget.allowed()
+    for j in which:
+        res = results[j]
+        res.range = {"lower": float(budget.lower[j]), "upper": float(budget.upper[j]),
+                     "servo_lower": float(budget.servo_lower[j]),
+                     "servo_upper": float(budget.servo_upper[j]),
+                     "range_name": budget.range_name,
+                     "margin_lower": float(budget.margin_lower[j]),
+                     "margin_upper": float(budget.margin_upper[j]),
+                     "allowed_lower": float(lo[j]), "allowed_upper": float(hi[j])}
+        res.recommended["lower"], res.recommended["upper"] = float(lo[j]), float(hi[j])
+        servo = robot.joints[j].servo
+        if (bus and servo is not None and servo.mode == "position" and servo.range is None
+                and not budget.ok[j]):
+            res.recommended["servo_range"] = [float(robot.lower[j]), float(robot.upper[j])]
+
+
 def check_pose(robot: Robot, pose: np.ndarray) -> np.ndarray:
     """``pose`` as (J,) rad inside the robot's limits, else an InputError at --pose."""
     pose = np.asarray(pose, dtype=float)
@@ -671,6 +704,7 @@ def identify(backend: Backend, robot: Robot, *, pose=None, envelope: Envelope = 
         res.recommended = recommend(robot, j, res, sag_range, sag_pose, tol,
                                     feedforward=feeds, goal_error=max(ends, default=None))
     apply_torque_rule(robot, rule, results, which)
+    apply_range_rule(robot, RangeModel(robot, arm, rule), results, which, backend)
     motion_s = float(sum(r.t[-1] if r.t.size else 0.0 for r in runs))
     return Identification(results, pose, amp, envelope, runs, motion_s,
                           time.perf_counter() - start, stopped, signum, feeds)

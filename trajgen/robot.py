@@ -648,7 +648,8 @@ def render_robot(robot: Robot, path: str | Path, joints: dict[str, dict[str, flo
                  note: str = "") -> str:
     """The text of ``robot``'s config (its file, read again: comments and layout kept)
     to be written at ``path``, with each joint's keys in ``joints`` (``{joint: {key:
-    value}}``, numbers) set in its ``[[joints]]`` table and ``[model] mjcf`` made
+    value}}``, numbers; ``servo_range``: [min, max] rad, set as its servo's ``range``) set
+    in its ``[[joints]]`` table and ``[model] mjcf`` made
     relative to ``path``'s folder; ``note`` as comment lines first.  The one tomlkit
     writer's helpers (:mod:`trajgen.tomlfile`) keep every value written as it was where
     it reads back unchanged."""
@@ -677,7 +678,10 @@ def render_robot(robot: Robot, path: str | Path, joints: dict[str, dict[str, flo
     for name, keys in joints.items():
         table = tables[name]
         for key, value in keys.items():
-            set_number(table, key, float(value))
+            if key == "servo_range":          # [min, max] rad: the servo table's range
+                table["servo"]["range"] = [float(x) for x in value]
+            else:
+                set_number(table, key, float(value))
     text = tomlkit.dumps(doc)
     if note:
         text = "".join(f"# {line}\n" if line else "#\n" for line in note.splitlines()) \

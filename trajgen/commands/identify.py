@@ -45,7 +45,7 @@ from trajgen.stream import Interrupted, StopSignals
 TRACKING_FAULTS = ("path tolerance", "goal tolerance", REFUSED)
 #: The robot config keys -o writes
 WRITTEN_KEYS = ("stiffness", "max_velocity", "max_acceleration", "path_tolerance",
-                "goal_tolerance")
+                "goal_tolerance", "lower", "upper", "servo_range")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -171,6 +171,15 @@ def print_table(result: Identification, robot: Robot, backend_name: str) -> None
                   f"{t['coupling']:.3g}"
                   + (f"; allows max_velocity {t['max_velocity']:g}, max_acceleration "
                      f"{t['max_acceleration']:g}" if lowered else ""))
+        g = r.range
+        if g:
+            inset = (g["allowed_lower"] > g["lower"] or g["allowed_upper"] < g["upper"])
+            print(f"  {r.name}: range rule: the largest feed-forward offset at lower / upper "
+                  f"{g['margin_lower']:.4f} / {g['margin_upper']:.4f} rad, inside its "
+                  f"{g['range_name']} [{g['servo_lower']:.5g}, {g['servo_upper']:.5g}]"
+                  + (f"; allows lower {g['allowed_lower']:g}, upper {g['allowed_upper']:g} "
+                     f"(the config's [{g['lower']:g}, {g['upper']:g}])" if inset
+                     else f": the config's [{g['lower']:g}, {g['upper']:g}] keeps it"))
         top = r.levels[-1] if r.levels else None
         vmax = robot.joints[j].max_velocity
         if top is not None and top["velocity"] < 0.99 * top["level"] * vmax:

@@ -298,8 +298,8 @@ def _run(args: argparse.Namespace, stop: StopSignals, made: dict) -> int:
     if output is not None:
         note = (f"Written by trajgen identify from {robot.path.name} on {args.backend} "
                 f"({backend.clock}, {rate:g} Hz): per joint the measured stiffness (N m/rad)"
-                "\nand the recommended max_velocity, max_acceleration, path_tolerance and "
-                "goal_tolerance\n(see docs/identify.md).")
+                "\nand the recommended max_velocity, max_acceleration, path_tolerance, "
+                "goal_tolerance,\nlower and upper (see docs/identify.md).")
         try:
             written = write_robot_text(output, render_robot(robot, output,
                                                             _written_keys(result), note=note))

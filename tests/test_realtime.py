@@ -290,3 +290,23 @@ def test_a_stall_of_a_realtime_stream_still_brakes_the_arm_to_rest(jerk_robot):
     assert (steps <= gaps[:, None] * budget).all()
     stall = int(np.argmax(gaps))
     assert gaps[stall] > 0.1 * 500 and (steps[stall] <= budget).all()
+
+
+@pytest.mark.parametrize("clock", ["realtime", "lockstep"])
+def test_a_realtime_stream_runs_with_the_heap_frozen_and_thaws_it_at_the_end(jerk_robot,
+                                                                             clock):
+    # a full garbage collection of the session's heap took 55-75 ms here: in the
+    # streaming thread, up to 15 skipped ticks (trajgen.realtime.frozen_heap)
+    import gc
+
+    assert gc.get_freeze_count() == 0
+    backend = MujocoBackend(jerk_robot, rate_hz=500, clock=clock)
+    with live(backend, jerk_robot, planning_process=False) as arm:
+        arm.wait(20)
+        during = gc.get_freeze_count()
+    assert arm.result.stopped == "done"
+    if clock == "realtime":
+        assert during > 10_000          # the modules, MuJoCo, the model and the session
+    else:
+        assert during == 0              # no deadlines: nothing changes
+    assert gc.get_freeze_count() == 0

@@ -41,7 +41,8 @@ from trajgen.backends.base import Backend, Status
 from trajgen.errors import InputError, TrajgenError
 from trajgen.log import (FAULT, LATE, MOTION, REST, SETTLE, SKIPPED, LiveLog, LogWriter,
                          in_tick_order)
-from trajgen.realtime import NORMAL, Scheduling, ceiling, permitted, realtime_priority
+from trajgen.realtime import (NORMAL, Scheduling, ceiling, frozen_heap, permitted,
+                              realtime_priority)
 from trajgen.robot import Robot
 from trajgen.stream import StopSignals, StreamResult, StreamStats, Streamer, wait_until
 
@@ -255,7 +256,9 @@ class LiveStreamer:
     def _run(self) -> None:
         try:
             self._schedule()
-            self._loop()
+            # realtime: no full garbage collection of the session's heap between ticks
+            with contextlib.nullcontext() if self.lockstep else frozen_heap():
+                self._loop()
         except BaseException as exc:          # a bug or an unexpected backend exception
             self.error = exc
             self.stopped = "fault"

@@ -34,6 +34,7 @@ lock up at the streaming thread's request within the switch interval.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import threading
 from dataclasses import dataclass
@@ -181,3 +182,20 @@ def _libc():
             libc = None
         _LIBC.append(libc)
     return _LIBC[0]
+
+
+@contextlib.contextmanager
+def frozen_heap() -> Iterator[None]:
+    """While the block runs, the objects the process holds at its start are out of the
+    cyclic garbage collector's reach (one collection first, then ``gc.freeze``; thawed at
+    the end).  A full collection of a live session's heap (MuJoCo, the modules, the
+    model: about 52,000 objects) took 55-75 ms here, in whichever thread allocated when
+    it came: in the streaming thread it skipped 4-15 ticks (measured: a 26 ms one, 4
+    skipped ticks, in an idle live session at load 7); frozen, a collection looks at the
+    stream's own new objects only (0.01 ms)."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()

@@ -21,7 +21,27 @@ goals: the same sessions with ``--no-feedforward`` (``--peer-sessions``, default
 0: none).  The figure (issue 20): with feed-forward 0 tolerance faults and 0 refusals in 5
 sessions each.
 
-Measured (issue 20, 2026-12-25, the shipped limits from the torque rule, 5 sessions with
+Measured with the range rule (issue 20, 2026-12-25, branch i20-range: the joint limits
+inset from the servos' ranges, trajgen/range_rule.py; ``--sessions 2 --peer-sessions 0``,
+one robot at a time, twice: A before the heap freeze of trajgen.realtime.frozen_heap, B
+with it; 20 goals, 1 busy process, the 2-CPU machine shared with other jobs, 1-min load
+4.5-8.7 in A, 7.4-8.7 in B):
+
+* refusals of in-limit goals: 0 of the 244 goals sent (A: koch 2, vx300s 22, wx250s 36,
+  wx250s_smooth 30, omx 40; B: 20, 25, 23, 36, 10); none for the servo's range;
+* tolerance faults, A / B of 2 sessions: koch 2 / 1, vx300s 1 / 1, wx250s 0 / 0,
+  wx250s_smooth 0 / 0, omx 0 / 2; stall faults (no setpoint for 105 ms) A / B: koch 0 / 1,
+  vx300s 1 / 0, wx250s 1 / 1, wx250s_smooth 1 / 2, omx 0 / 0.  Every tolerance fault but
+  one came within 0.3 s after late or skipped ticks; the one that did not: vx300s waist
+  0.091 rad (tolerance 0.08) in B, one late tick in that session (not explained);
+* the skipped ticks come in runs of 19-20 (95-100 ms), also in a live session with no
+  client and no motion (2 runs in 29 s at load 7), with the streaming thread under
+  SCHED_FIFO 49 and hardly waiting for a CPU (5 ms of run-queue wait in 6 s): it waits
+  on something else (the interpreter's lock held by a preempted thread is the likely
+  one; not found).  A full garbage collection was one cause: 26 ms in the streaming
+  thread, 4 skipped ticks; the session's heap is now frozen while it streams.
+
+Before the range rule (issue 20, 2026-12-25, the shipped limits from the torque rule, 5 sessions with
 feed-forward and 1 without per robot, 20 goals, 1 busy process, the 2-CPU machine shared
 with other jobs: 1-min load 9-11 for koch and omx, 3.7-4.9 for the rest; koch and omx from a
 first run that stopped at vx300s, the rest from a second):

@@ -52,10 +52,10 @@ from trajgen.check import check_trajectory
 from trajgen.errors import InputError
 from trajgen.log import MOTION, TickLog
 from trajgen.piecewise import PiecewiseCubic
+from trajgen.range_rule import RangeModel
 from trajgen.robot import DEFAULT_JERK_PER_S, TOLERANCE_RANGE, Robot
 from trajgen.stream import StreamResult, StreamStats, Streamer
 from trajgen.timing import plan
-from trajgen.range_rule import RangeModel
 from trajgen.torque_rule import TorqueModel, round_down, round_down_figures
 
 #: How a level the feed-forward refused (its torque beyond the servo's) is reported

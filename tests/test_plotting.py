@@ -18,6 +18,7 @@ import trajgen as tg
 import trajgen.plotting as plotting
 from trajgen.cli import main
 from trajgen.log import MOTION, MOVE_TO_START, TickLog
+from trajgen.robot import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 MOTIONS = ROOT / "configs" / "motions"
@@ -214,8 +215,10 @@ def test_a_limit_the_zoom_leaves_out_is_named(monkeypatch, tmp_path):
     fig = _plotted(monkeypatch, tmp_path, MOTIONS / "elbow_limit.toml")
     elbow = np.array(fig.axes).reshape(-1, 3)[2, 0]
     notes = [t.get_text() for t in elbow.texts]
-    assert notes == ["limit -2.15 rad: off scale"]     # the upper limit, 1.61, is in view
-    assert -2.15 < elbow.get_ylim()[0] and 1.61 < elbow.get_ylim()[1]
+    elbow_joint = load_robot(ROBOT).joints[2]
+    lower, upper = elbow_joint.lower, elbow_joint.upper
+    assert notes == [f"limit {lower:.2f} rad: off scale"]   # the upper limit is in view
+    assert lower < elbow.get_ylim()[0] and upper < elbow.get_ylim()[1]
 
 
 # ------------------------------------------------------------------------ run figure

@@ -36,10 +36,14 @@ with it; 20 goals, 1 busy process, the 2-CPU machine shared with other jobs, 1-m
   0.091 rad (tolerance 0.08) in B, one late tick in that session (not explained);
 * the skipped ticks come in runs of 19-20 (95-100 ms), also in a live session with no
   client and no motion (2 runs in 29 s at load 7), with the streaming thread under
-  SCHED_FIFO 49 and hardly waiting for a CPU (5 ms of run-queue wait in 6 s): it waits
-  on something else (the interpreter's lock held by a preempted thread is the likely
-  one; not found).  A full garbage collection was one cause: 26 ms in the streaming
-  thread, 4 skipped ticks; the session's heap is now frozen while it streams.
+  SCHED_FIFO 49 and hardly waiting for a CPU (5 ms of run-queue wait in 6 s).  In an
+  idle 40 s session watched by a separate process sampling every thread's state every
+  ~50 ms, each of the 3 stalls of the stream (19, 2 and 1 skipped ticks) fell on a gap
+  of 120-183 ms in the watcher's own samples: the whole machine stopped (the VM's
+  CPUs not running; steal time in /proc/stat grows in bursts), which no priority inside
+  it can overcome.  A full garbage collection was one cause of trajgen's own: 26 ms in
+  the streaming thread, 4 skipped ticks; the session's heap is now frozen while it
+  streams.
 
 Before the range rule (issue 20, 2026-12-25, the shipped limits from the torque rule, 5 sessions with
 feed-forward and 1 without per robot, 20 goals, 1 busy process, the 2-CPU machine shared

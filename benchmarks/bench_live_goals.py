@@ -38,10 +38,11 @@ with it; 20 goals, 1 busy process, the 2-CPU machine shared with other jobs, 1-m
   client and no motion (2 runs in 29 s at load 7), with the streaming thread under
   SCHED_FIFO 49 and hardly waiting for a CPU (5 ms of run-queue wait in 6 s).  In an
   idle 40 s session watched by a separate process sampling every thread's state every
-  ~50 ms, each of the 3 stalls of the stream (19, 2 and 1 skipped ticks) fell on a gap
-  of 120-183 ms in the watcher's own samples: the whole machine stopped (the VM's
-  CPUs not running; steal time in /proc/stat grows in bursts), which no priority inside
-  it can overcome.  A full garbage collection was one cause of trajgen's own: 26 ms in
+  ~50 ms, the stream's 19-tick stall and its 2-tick one fell on gaps of 183 and 150 ms
+  in the watcher's own samples (times matched to about 0.3 s; one more watcher gap,
+  139 ms, came with no stall, and three single skipped ticks with no gap): the whole
+  machine stopped there (the VM's CPUs not running, most likely: steal time in
+  /proc/stat grows in bursts), which no priority inside it can overcome.  A full garbage collection was one cause of trajgen's own: 26 ms in
   the streaming thread, 4 skipped ticks; the session's heap is now frozen while it
   streams.
 

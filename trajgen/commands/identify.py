@@ -45,7 +45,7 @@ from trajgen.stream import Interrupted, StopSignals
 TRACKING_FAULTS = ("path tolerance", "goal tolerance", REFUSED)
 #: The robot config keys -o writes
 WRITTEN_KEYS = ("stiffness", "max_velocity", "max_acceleration", "path_tolerance",
-                "goal_tolerance")
+                "goal_tolerance", "lower", "upper", "servo_range")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -171,6 +171,15 @@ def print_table(result: Identification, robot: Robot, backend_name: str) -> None
                   f"{t['coupling']:.3g}"
                   + (f"; allows max_velocity {t['max_velocity']:g}, max_acceleration "
                      f"{t['max_acceleration']:g}" if lowered else ""))
+        g = r.range
+        if g:
+            inset = (g["allowed_lower"] > g["lower"] or g["allowed_upper"] < g["upper"])
+            print(f"  {r.name}: range rule: the largest feed-forward offset at lower / upper "
+                  f"{g['margin_lower']:.4f} / {g['margin_upper']:.4f} rad, inside its "
+                  f"{g['range_name']} [{g['servo_lower']:.5g}, {g['servo_upper']:.5g}]"
+                  + (f"; allows lower {g['allowed_lower']:g}, upper {g['allowed_upper']:g} "
+                     f"(the config's [{g['lower']:g}, {g['upper']:g}])" if inset
+                     else f": the config's [{g['lower']:g}, {g['upper']:g}] keeps it"))
         top = r.levels[-1] if r.levels else None
         vmax = robot.joints[j].max_velocity
         if top is not None and top["velocity"] < 0.99 * top["level"] * vmax:
@@ -289,8 +298,8 @@ def _run(args: argparse.Namespace, stop: StopSignals, made: dict) -> int:
     if output is not None:
         note = (f"Written by trajgen identify from {robot.path.name} on {args.backend} "
                 f"({backend.clock}, {rate:g} Hz): per joint the measured stiffness (N m/rad)"
-                "\nand the recommended max_velocity, max_acceleration, path_tolerance and "
-                "goal_tolerance\n(see docs/identify.md).")
+                "\nand the recommended max_velocity, max_acceleration, path_tolerance, "
+                "goal_tolerance,\nlower and upper (see docs/identify.md).")
         try:
             written = write_robot_text(output, render_robot(robot, output,
                                                             _written_keys(result), note=note))

@@ -61,9 +61,31 @@ def pytest_collection_modifyitems(session, config, items):
     among the others it could wait a minute and more behind a long one, with its own
     worker idle.  At the front, both workers start on them, so a realtime test waits at
     most for the other's realtime test, which it could not share the CPUs with anyway;
-    the rest of the run is then all side by side.  The same sort on every worker (xdist
-    needs one collection order)."""
-    items.sort(key=lambda item: item.get_closest_marker("realtime") is None)
+    the rest of the run is then all side by side.  A realtime test that lets the others
+    in before it ends (``realtime_lock.share()``) comes last among them: the other worker
+    then has tests to run beside what is left of it, not another realtime test waiting
+    for it to end.  The same sort on every worker (xdist needs one collection order)."""
+    items.sort(key=lambda item: (item.get_closest_marker("realtime") is None,
+                                 "realtime_lock" in item.fixturenames))
+
+
+class _RealtimeLock:
+    """The lock a test holds under xdist (see :func:`exclusive_realtime`)."""
+
+    def __init__(self, file=None, exclusive: bool = False):
+        self.file, self.exclusive = file, exclusive
+
+    def share(self) -> None:
+        """The test's wall-clock part is over: it holds the shared lock from now on, so
+        the other worker's tests run beside what is left of it (rendering a video,
+        drawing a plot, reading files back).  Without xdist, or called again: nothing.
+        The exclusive lock becomes a shared one in one step (Linux converts a flock
+        without letting a waiting exclusive lock in between)."""
+        if self.file is not None and self.exclusive:
+            import fcntl
+
+            fcntl.flock(self.file, fcntl.LOCK_SH)
+            self.exclusive = False
 
 
 @pytest.fixture(autouse=True)
@@ -71,10 +93,13 @@ def exclusive_realtime(request, tmp_path_factory):
     """Under pytest-xdist, a test marked ``realtime`` holds an exclusive lock and every
     other test a shared one, on one file all workers see: a wall-clock test never shares
     the 2 CPUs with another worker's test (its ticks would come late for no fault of
-    ours); tests that keep no time run side by side.  Without xdist: nothing."""
+    ours); tests that keep no time run side by side.  A realtime test whose wall-clock
+    part ends before it does lets the others in with ``realtime_lock.share()``.
+    Fixtures of a wider scope (a module's emulator, the sandbox) are set up before the
+    lock is taken.  Without xdist: nothing."""
     worker = os.environ.get("PYTEST_XDIST_WORKER")
     if worker is None:
-        yield
+        yield _RealtimeLock()
         return
     import fcntl
 
@@ -84,6 +109,13 @@ def exclusive_realtime(request, tmp_path_factory):
     with open(lock, "a") as f:
         fcntl.flock(f, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
         try:
-            yield
+            yield _RealtimeLock(f, exclusive)
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@pytest.fixture
+def realtime_lock(exclusive_realtime):
+    """This test's lock (:class:`_RealtimeLock`): ``realtime_lock.share()`` once its
+    wall-clock part is over."""
+    return exclusive_realtime

@@ -97,6 +97,20 @@ def is_install(command: str) -> bool:
     return command.lstrip().startswith(("python3 -m venv", "pip install"))
 
 
+def on_the_wall_clock(command: str) -> bool:
+    """Whether a documented command streams on the wall clock: ``--clock realtime``, or a
+    Dynamixel bus (``--emulate``, ``--backend dynamixel``, ``emulate``) with no
+    ``--clock lockstep`` (realtime is that backend's default).  Its test runs while no
+    other test does (tests/conftest.py); a lockstep command through an emulated bus does
+    not need that (the emulator steps with the goal writes; the SDK's 34 ms timeouts and
+    the emulated Bus Watchdog of 1 s are far beyond a busy CPU's pauses)."""
+    code = command.split(" #", 1)[0]
+    if "--clock realtime" in code:
+        return True
+    bus = "emulate" in code or "--backend dynamixel" in code
+    return bus and "--clock lockstep" not in code
+
+
 def sandbox(tmp_path: Path) -> Path:
     """A folder seeing the repository's configs/, sim/, tests/ and docs/examples; out/
     and docs/img start empty."""

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from doc_blocks import ROOT, Block, blocks, commands, is_install, parse_only, run_sh, sandbox
+from doc_blocks import (ROOT, Block, blocks, commands, is_install, on_the_wall_clock, parse_only,
+                        run_sh, sandbox)
 
 DOCS = ROOT / "docs"
 PAGES = sorted(DOCS.rglob("*.md"))
@@ -47,9 +48,11 @@ def _kind(block: Block) -> str:
     return block.lang
 
 
-# A block that talks to an emulated bus keeps wall-clock time at the port (the SDK's
-# timeouts, the emulator's start): it runs while no other test does (tests/conftest.py).
-SH = [pytest.param(b, id=b.id, marks=[pytest.mark.realtime] if "emulate" in b.text else [])
+# A block with a command on the wall clock runs while no other test does
+# (tests/conftest.py); the lockstep ones through an emulated bus run beside other tests,
+# as tests/test_emulated.py's do (doc_blocks.on_the_wall_clock).
+SH = [pytest.param(b, id=b.id, marks=[pytest.mark.realtime] if any(
+          on_the_wall_clock(c) for c, _ in commands(b.text)) else [])
       for b in _all_blocks() if _kind(b) == "run"]
 PARSED = [pytest.param(b, id=b.id) for b in _all_blocks() if _kind(b) == "parse"]
 

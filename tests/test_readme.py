@@ -7,11 +7,13 @@ import os
 import re
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from doc_blocks import on_the_wall_clock
 from trajgen.gate import pass_gate
 from trajgen.motion import load_motion
 
@@ -91,17 +93,45 @@ def _tour(page: str) -> list[str]:
     return lines
 
 
-def _on_the_wall_clock(line: str) -> bool:
-    """A line that streams on the wall clock or talks to an emulated bus (the SDK's
-    timeouts and the emulator keep wall-clock time even in lockstep): it runs while no
-    other test does (tests/conftest.py); the rest of the tour runs beside other tests."""
-    return "--clock realtime" in line or "emulate" in line
+def _talks_to_a_bus(line: str) -> bool:
+    return "emulate" in line.partition("#")[0]
 
 
-def _run_tour(lines: list[str], tmp_path: Path) -> None:
+def _run_line(activate: str, command: str, env: dict, cwd: Path,
+              streamed=None) -> subprocess.CompletedProcess:
+    """``command`` in a fresh shell after ``activate``; ``streamed()`` is called once the
+    stream is over (the first of trajgen's announcements after "trajgen: streaming": the
+    log, the video, the plot being written), else when the command ends."""
+    proc = subprocess.Popen(["bash", "-c", f"{activate} && {command}"], env=env, cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out: list[str] = []
+    reader = threading.Thread(target=lambda: out.extend(proc.stdout), daemon=True)
+    reader.start()
+    err, streaming = [], False
+    timer = threading.Timer(300, proc.kill)
+    timer.start()
+    try:
+        for line in proc.stderr:
+            err.append(line)
+            if streamed is not None and line.startswith("trajgen: "):
+                if streaming:
+                    streamed()
+                    streamed = None
+                streaming = streaming or line.startswith("trajgen: streaming")
+        proc.wait()
+        reader.join()
+    finally:
+        timer.cancel()
+    if streamed is not None:
+        streamed()
+    return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(out), "".join(err))
+
+
+def _run_tour(lines: list[str], tmp_path: Path, streamed=None) -> None:
     """Each line in a fresh shell with only the venv activated, in a folder that sees the
     repository's configs/ and sim/ (tests/doc_blocks.py's sandbox: the tour's out/ is
-    its own, not the repository's nor the other page's); exit codes as the comments say."""
+    its own, not the repository's nor the other page's); exit codes as the comments say.
+    ``streamed()`` is called once the last line on the wall clock has streamed."""
     from doc_blocks import sandbox
 
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
@@ -111,10 +141,10 @@ def _run_tour(lines: list[str], tmp_path: Path) -> None:
                            capture_output=True, text=True)
     assert plain.returncode != 0, "trajgen is on PATH without the venv"
     activate = f". {_venv()}/bin/activate"
-    for line in lines:
+    last = max((i for i, line in enumerate(lines) if on_the_wall_clock(line)), default=None)
+    for i, line in enumerate(lines):
         command = line.partition("#")[0].strip()
-        proc = subprocess.run(["bash", "-c", f"{activate} && {command}"], env=env, cwd=cwd,
-                              capture_output=True, text=True, timeout=300)
+        proc = _run_line(activate, command, env, cwd, streamed if i == last else None)
         assert proc.returncode == _expected_exit(line), (line, proc.stdout[-2000:],
                                                          proc.stderr[-2000:])
         if "--version" in command:
@@ -123,15 +153,23 @@ def _run_tour(lines: list[str], tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("page", TOUR_PAGES)
 def test_the_tour_runs_in_a_fresh_shell_with_the_venv_activated(page, tmp_path):
-    _run_tour([line for line in _tour(page)[1:] if not _on_the_wall_clock(line)], tmp_path)
+    _run_tour([line for line in _tour(page)[1:]
+               if not on_the_wall_clock(line) and not _talks_to_a_bus(line)], tmp_path)
 
 
-@pytest.mark.realtime
-@pytest.mark.parametrize("page", [p for p in TOUR_PAGES
-                                  if any(map(_on_the_wall_clock, _tour(p)))])
-def test_the_tours_wall_clock_lines_run_alone(page, tmp_path):
-    # they use nothing the other lines write: run on their own, they pass on their own
-    _run_tour([line for line in _tour(page)[1:] if _on_the_wall_clock(line)], tmp_path)
+@pytest.mark.parametrize("page", [
+    pytest.param(p, marks=[pytest.mark.realtime] if any(map(on_the_wall_clock, _tour(p)))
+                 else []) for p in TOUR_PAGES if any(
+        on_the_wall_clock(line) or _talks_to_a_bus(line) for line in _tour(p))])
+def test_the_tours_bus_and_wall_clock_lines_run_on_their_own(page, tmp_path, realtime_lock):
+    # they use nothing the other lines write: run on their own, they pass on their own.
+    # The lines on the wall clock first, alone (tests/conftest.py); once the last has
+    # streamed, its video and plot and the lockstep lines through an emulated bus run
+    # beside other tests.
+    lines = _tour(page)[1:]
+    _run_tour([line for line in lines if on_the_wall_clock(line)]
+              + [line for line in lines if _talks_to_a_bus(line)
+                 and not on_the_wall_clock(line)], tmp_path, streamed=realtime_lock.share)
 
 
 def test_the_two_commands_are_there_and_ci_runs_the_test_one():

@@ -21,9 +21,13 @@ from trajgen.robot import load_robot
 from trajgen.log import FAULT, LATE, TickLog
 from trajgen.stream import Streamer
 
-# faults injected into the emulated bus and timed by the SDK's wall-clock timeouts: no
-# other test shares the CPUs with them under xdist (tests/conftest.py)
-pytestmark = pytest.mark.realtime
+# The chain steps in lockstep with the goal writes, but the SDK's timeouts (34 ms per
+# attempt, 4 attempts) and the Bus Watchdog keep wall-clock time.  A test whose outcome a
+# pause of a busy CPU could change (realtime streaming, a 28 ms delay against a 34 ms
+# timeout, a 60 ms watchdog, an exact count of drops or retries) runs while no other test
+# does under xdist (tests/conftest.py); one that a pause could only make slower, or add a
+# retry the assertion allows, runs beside the others.
+wall_clock = pytest.mark.realtime
 
 ROBOT = "configs/robots/wx250s.toml"
 RATE = 200.0
@@ -138,19 +142,21 @@ def test_one_percent_dropped_statuses_for_60_s_end_without_fault_all_counted(arm
     assert np.isfinite(result.log.rows()["measured"]).all()   # every tick measured
 
 
+@wall_clock
 def test_dropped_statuses_in_realtime_skip_ticks_and_the_run_resumes(tmp_path):
     # In realtime a lost status costs the SDK's 34 ms timeout: ~7 ticks at 200 Hz are
     # skipped while the retry recovers it, and the stream resumes from the gap (each one
     # well under the 0.1 s max_gap) instead of faulting on the jump back onto the curve.
+    # (2.5 s at 3 %: about 20 drops, as many as 5 s at 2 % gave)
     robot = load_robot(ROBOT)
-    motion = _motion_file(tmp_path, 5.0)
+    motion = _motion_file(tmp_path, 2.5)
     chain = chain_for_robot(robot, return_delay=0, faults=Faults(seed=11))
     chain.start()
     try:
         backend = DynamixelBackend(robot, rate_hz=RATE, clock="realtime", port=chain.port_path,
                                    latency_timer_ms=16, watchdog_ms=WATCHDOG_MS, retries=5)
         with backend:
-            chain.faults.drop_replies(0.02, seed=4)
+            chain.faults.drop_replies(0.03, seed=4)
             result = Streamer(backend, robot).run(motion.trajectory, _report(motion))
     finally:
         chain.stop()
@@ -172,6 +178,7 @@ def test_dropped_statuses_with_plain_sync_read_are_retried_per_servo(arm, tmp_pa
     assert dropped > 20 and dropped <= backend.counters["drops"] <= dropped + 6
 
 
+@wall_clock
 def test_a_dropped_status_costs_a_retry_not_a_fault_and_is_in_the_json(arm, tmp_path):
     robot, chain, make = arm
     motion = _motion_file(tmp_path, 2.0)
@@ -182,6 +189,7 @@ def test_a_dropped_status_costs_a_retry_not_a_fault_and_is_in_the_json(arm, tmp_
     assert 1 <= backend.counters["drops"] <= 2 and 1 <= backend.counters["retries"] <= 2
 
 
+@wall_clock
 @pytest.mark.parametrize("fast_read, count", [("on", 3), ("off", 1)])
 def test_a_late_status_of_another_request_is_skipped_not_read_as_positions(arm, tmp_path,
                                                                            fast_read, count):
@@ -239,6 +247,7 @@ def test_corrupted_crc_on_every_status(arm, tmp_path, fast_read, ids, joint):
     assert not chain.servo(1).torque
 
 
+@wall_clock
 def test_one_corrupted_status_is_retried(arm, tmp_path):
     robot, chain, make = arm
     motion = _motion_file(tmp_path, 2.0)
@@ -249,6 +258,7 @@ def test_one_corrupted_status_is_retried(arm, tmp_path):
     assert backend.counters["crc_errors"] == 1 and 1 <= backend.counters["retries"] <= 2
 
 
+@wall_clock
 @pytest.mark.parametrize("fast_read", ["auto", "off"])
 def test_corrupted_statuses_are_crc_errors_not_also_drops(arm, tmp_path, fast_read):
     # the --json "bus" counts: a status that came with a bad CRC was counted twice, as a
@@ -297,6 +307,7 @@ def test_latency_spike_longer_than_every_retry(arm, tmp_path):
                             "(id 1)", "wrist_rotate (id 8)", "after 4 attempts")
 
 
+@wall_clock
 def test_latency_spike_beyond_the_stall_limit(arm, tmp_path):
     # 28 ms: inside the SDK's 34 ms timeout, so the status comes, but too late
     robot, chain, make = arm
@@ -329,6 +340,7 @@ def test_watchdog_expiry(arm, tmp_path):
                             "shoulder (id 2)")
 
 
+@wall_clock
 def test_watchdog_fires_when_the_host_goes_silent_and_open_clears_it(arm, tmp_path):
     robot, chain, make = arm
     motion = _motion_file(tmp_path, 2.0)

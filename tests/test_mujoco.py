@@ -398,6 +398,32 @@ def test_recording_a_video_does_not_stall_the_control_loop(tmp_path):
         assert im.n_frames >= 3             # 4 captured; the arm turns between them
 
 
+VIDEO_SHADOW = """
+import sys
+from trajgen.backends.mujoco import MujocoBackend
+from trajgen.robot import load_robot
+
+arm = MujocoBackend(load_robot(sys.argv[1]), rate_hz=200, clock="lockstep", video=sys.argv[2])
+with arm:
+    print(arm.recorder._renderer._mjr_context.shadowSize, arm.model.vis.quality.shadowsize)
+"""
+
+
+def test_the_video_renders_a_1024_px_shadow_map_and_leaves_the_model_s(tmp_path):
+    # MuJoCo's default 4096 px shadow map was most of a frame's cost in software GL
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "shadow.py"
+    script.write_text(VIDEO_SHADOW)
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, str(script), str(CONFIG), str(tmp_path / "s.gif")],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["1024", "4096"]
+
+
 def _frames(video: Path) -> list[np.ndarray]:
     """The frames of a .gif (PIL) or .mp4 (imageio-ffmpeg) as (H, W, 3) float arrays."""
     if video.suffix == ".mp4":

@@ -201,6 +201,11 @@ class VideoRecorder:
 
     WIDTH, HEIGHT = 320, 240
     FRAMES_PER_S = 15
+    #: Largest shadow map the video renders with (px a side).  MuJoCo's default, 4096,
+    #: is a 16-Mpixel depth pass per frame: most of a frame's cost in software GL (136
+    #: ms of CPU a 320x240 frame at 4096, 61 ms at 1024 on the test machine), for a
+    #: shadow no sharper on a 320 x 240 frame.
+    SHADOW_SIZE = 1024
 
     def __init__(self, model, path: Path, title: str, rate_hz: float):
         self.model, self.path, self.title, self.rate_hz = model, Path(path), title, rate_hz
@@ -211,12 +216,17 @@ class VideoRecorder:
 
     def open(self) -> None:
         mujoco = import_mujoco()
+        quality = self.model.vis.quality
+        shadow = quality.shadowsize
+        quality.shadowsize = min(shadow, self.SHADOW_SIZE)   # read when the context is made
         try:
             self._renderer = mujoco.Renderer(self.model, height=self.HEIGHT, width=self.WIDTH)
         except Exception as exc:     # mujoco.FatalError, or a GL library that is missing
             raise BackendError(f"offscreen rendering for --video failed ({exc}); set "
                                "MUJOCO_GL=egl (or osmesa) before starting, or drop "
                                "--video", key="video", value=str(self.path)) from None
+        finally:
+            quality.shadowsize = shadow
         self.frames = []
         self._ticks = 0
 

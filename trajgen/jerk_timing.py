@@ -8,7 +8,9 @@ A joint passes an inner waypoint in one of three states (signed, rad/s and rad/s
 - turning (its steps on either side have opposite signs): v = 0 with an acceleration of
   up to ``amax`` pointing back into both segments: it arrives braking and leaves speeding
   up, the peak (or trough) of its path, so it never waits at zero acceleration;
-- passing (it keeps its direction): a speed along the motion, zero acceleration.
+- passing (it keeps its direction): a speed along the motion, zero acceleration, or
+  (the joint that sets the time of one segment beside it, below vmax) speeding up
+  into that segment or braking out of it at :data:`PASS_ACCELERATION` x amax.
 
 Each segment is Ruckig's time-synchronised jerk-limited move from the states at its start
 to those at its end: every joint arrives together, as soon as the slowest can.  A joint
@@ -20,7 +22,11 @@ segments beside them are planned again.  Rest to rest is always one way, so this
 
 Starting states: ``amax`` at a turn; at a passing knot min(vmax, 2 sqrt(u_k-1 u_k)), u
 the joint's mean speed over each neighbouring segment when that segment takes its
-rest-to-rest time (the slowest joint's); then, for a joint that will slow down in a
+rest-to-rest time (the slowest joint's); where the joint is that slowest one in one of
+the two segments (it sets that segment's time), the speed from which it could stop within
+the other segment's step less the far knot's state's stopping distance (it waits there),
+at most vmax, and the acceleration above (a boost: its first failure falls back to the
+plain state, not a scaling); then, for a joint that will slow down in a
 segment (see :data:`NEAR_SLOWEST`), scaled so that it could stop from both ends' states
 within the segment's step (:func:`trajgen.scurve.stop_distance`), which spares most of
 the rounds of planning again.  Nothing here is proven: the caller proves the
@@ -48,6 +54,9 @@ _ROUNDS = 200
 #: sqrt(step / stopping distances), a few rounds).
 NEAR_SLOWEST = 0.8
 _PRESCALE_ROUNDS = 3
+#: The acceleration (a fraction of amax, along the motion or against it) a joint that
+#: sets one segment's time starts with where it passes a knot below its velocity limit.
+PASS_ACCELERATION = 0.5
 #: Relative tolerances of the one-way check (velocity) and of the integrated end state.
 _V_TOL = 1e-12
 _END_TOL = 1e-11
@@ -119,9 +128,11 @@ def _planner(J, vmax, amax, jmax, least):
 
 
 def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
-    """(v, a, movable) (K, J): the states to try first, signed, and where they may be
-    scaled (turning and passing knots); each (S, J): the joints' rest-to-rest times
-    (computed here where not given)."""
+    """(v, a, movable, (boosted, plain)): the states to try first (K, J), signed; where
+    they may be scaled (turning and passing knots, (K, J) bool); where a knot's state is
+    a boost (the joint sets a segment beside it) and the plain passing state (K, J) its
+    first failure falls back to (both None where nothing is boosted).  each (S, J): the
+    joints' rest-to-rest times (computed here where not given)."""
     K, J = p.shape
     # steps of opposite signs on either side: a turn; of the same sign: passing
     side = sgn[:-1] * sgn[1:]
@@ -140,13 +151,47 @@ def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
         w = np.minimum(vmax, 2.0 * np.sqrt(u[:-1] * u[1:]))
         v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
         a[1:-1] = np.where(turn[1:-1], -sgn[:-1] * amax, 0.0)
+        # The joint that sets a segment's time passes the knots beside it as fast as it
+        # could still stop within the segment it does not set (it waits there), less
+        # what the far knot's state needs to stop (a turn's acceleration, a speed), at
+        # a knot between two it sets within the shorter step; below vmax speeding up
+        # through a knot into the segment it sets, braking out of one.
+        sets = each >= rest                                                   # (S, J)
+        after, before = sets[1:] & passing[1:-1], sets[:-1] & passing[1:-1]
+        boost = after | before
+        boosted = plain = stop = None
+        if np.count_nonzero(boost):
+            far = scurve.stop_distance(v, a, amax, jmax, passing)              # (K, J)
+            room = np.where(after, ad[:-1] - far[:-2], ad[1:] - far[2:])
+            both = after & before
+            np.copyto(room, np.minimum(ad[:-1], ad[1:]), where=both)
+            np.maximum(room, 0.0, out=room)
+            fast = scurve.stopping_speed(room, amax, jmax)
+            np.minimum(fast, vmax, out=fast)
+            boost &= fast > w
+            boosted = np.zeros((K, J), dtype=bool)
+            boosted[1:-1] = boost
+            plain = v.copy()
+            w = np.where(boost, fast, w)
+            v[1:-1] = np.where(passing[1:-1], sgn[1:] * w, 0.0)
+            # along the motion into the segment it sets, against it out of it
+            ramp = np.where(boost & (w < vmax) & ~both, PASS_ACCELERATION * amax, 0.0)
+            ramp *= sgn[1:]
+            np.negative(ramp, out=ramp, where=before)
+            a[1:-1] += ramp
+            # the stopping distances of these states, for the first round below: a
+            # boosted speed's is its room (where vmax capped it, more than its own)
+            stop = far
+            np.copyto(stop[1:-1], room, where=boost)
         # A joint well below its segment's slowest will slow down there: it needs room
         # to stop from the states at both ends (the slowest ones hardly slow down).
         slow = each < NEAR_SLOWEST * rest
         for _ in range(_PRESCALE_ROUNDS):
-            stop = scurve.stop_distance(v, a, amax, jmax, passing)          # (K, J)
+            if stop is None:
+                stop = scurve.stop_distance(v, a, amax, jmax, passing)      # (K, J)
             need = stop[:-1] + stop[1:]
-            over = slow & (need > ad)
+            stop = None
+            over = slow & (need > ad * (1.0 + 1e-12))
             if not np.count_nonzero(over):
                 break
             f = np.where(over, np.sqrt(ad / need), 1.0)
@@ -156,7 +201,9 @@ def _starting_states(p, d, sgn, vmax, amax, jmax, each=None):
             np.minimum(g[1:], f, out=g[1:])
             v *= g
             a *= g
-    return v, a, turn | passing
+            if plain is not None:
+                plain *= g
+    return v, a, turn | passing, (boosted, plain)
 
 
 def _one_way_failures(d, sgn, v0, a0, v1, a1, t, j, vmax, amax):
@@ -194,7 +241,8 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
     S = K - 1
     d = p[1:] - p[:-1]
     sgn = np.sign(d)
-    v_start, a_start, movable = _starting_states(p, d, sgn, vmax, amax, jmax, rest)
+    v_start, a_start, movable, (boosted, plain) = _starting_states(p, d, sgn, vmax,
+                                                                  amax, jmax, rest)
     scale = None                                 # every state as it starts, until one fails
     planner = _planner(J, vmax, amax, jmax, least)
     p_rows = p.tolist()
@@ -236,11 +284,24 @@ def plan_through(p, vmax, amax, jmax, holds, hold, least, names, rest=None):
         if np.count_nonzero(keep[:seg.size] | keep[seg.size:]) < seg.size:
             return None                    # at rest at both knots and still not one way
         knots, joints = knots[keep], joints[keep]
+        replan = knots
+        if boosted is not None:
+            # a failure beside a boosted state: that state back to the plain one, the
+            # other knot's kept (the boost is the likelier cause)
+            pair = boosted[seg, joint] | boosted[seg + 1, joint]
+            if np.count_nonzero(pair):
+                back = np.concatenate([pair, pair])[keep]
+                kb, jb = knots[back], joints[back]
+                hit = boosted[kb, jb]
+                kb, jb = kb[hit], jb[hit]
+                v_start[kb, jb], a_start[kb, jb] = plain[kb, jb], 0.0
+                boosted[kb, jb] = False
+                knots, joints = knots[~back], joints[~back]
         scale[knots, joints] *= BACKOFF
         scale[scale < FLOOR] = 0.0
         dirty = np.zeros(S + 1, dtype=bool)
-        dirty[knots] = True
-        dirty[knots - 1] = True                  # knot 0 never moves: no wrap to -1
+        dirty[replan] = True
+        dirty[replan - 1] = True                 # knot 0 never moves: no wrap to -1
         dirty = dirty[:S] & ~holds
         todo = np.flatnonzero(dirty)
     else:

@@ -398,8 +398,8 @@ def test_identify_recommends_limits_inside_the_range_rule_and_writes_them(tmp_pa
     # the elbow's limits back at the ctrlrange: a goal there asks a setpoint beyond it
     old = _limits_back_at_the_servo_range(tmp_path, "elbow")
     out_path = tmp_path / "new.toml"
-    out = _trajgen("identify", old, "--joints", "elbow", "--levels", "0.25", "-o", out_path,
-                   "--json")
+    out = _in_process("identify", old, "--joints", "elbow", "--levels", "0.25", "-o",
+                      out_path, "--json")
     assert out.returncode == 0, out.stderr
     body = json.loads(out.stdout)["joints"]["elbow"]
     g, rec = body["range"], body["recommended"]
@@ -412,7 +412,7 @@ def test_identify_recommends_limits_inside_the_range_rule_and_writes_them(tmp_pa
     assert (new.lower[elbow], new.upper[elbow]) == (rec["lower"], rec["upper"])
     from trajgen.range_rule import RangeModel
     assert RangeModel(new).mujoco().ok.all()
-    table = _trajgen("identify", old, "--joints", "elbow", "--levels", "0.25", "--quiet")
+    table = _in_process("identify", old, "--joints", "elbow", "--levels", "0.25", "--quiet")
     assert table.returncode == 0, table.stderr
     assert re.search(r"elbow: range rule: the largest feed-forward offset at lower / upper "
                      r"0\.\d{4} / 0\.\d{4} rad, inside its ctrlrange \[-2\.146\d, 1\.6057\]; "

@@ -17,11 +17,12 @@ import pytest
 
 import trajgen
 from trajgen.bounds import MAX_DURATION_S, MAX_SEGMENTS
-from trajgen.cli import main
 from trajgen.errors import BackendError, ConfigError, InputError, TrajgenError
 from trajgen.gate import MAX_TOLERANCE, Policy, check_motion, pass_gate
 from trajgen.motion import load_motion
 from trajgen.robot import SERVO_TICK_LIMIT, Robot, load_robot
+
+from cli_inprocess import run_trajgen
 
 ROOT = Path(__file__).resolve().parents[1]
 MOTIONS = ROOT / "configs" / "motions"
@@ -57,10 +58,10 @@ def robot_file(tmp_path, old, new, name="r.toml"):
 
 
 def cli(*args, capsys):
-    """trajgen in process: (exit code, stdout, stderr)."""
-    code = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    """trajgen in process (tests/cli_inprocess.py, in the current folder): (exit code,
+    stdout, stderr)."""
+    capsys.readouterr()
+    return run_trajgen(*args, cwd=None)
 
 
 def one_line_error(code, err, *needles):
@@ -159,6 +160,19 @@ def test_cli_speed_of_1e_300_is_one_line_without_a_warning():
                            str(path), "--speed", "1e-300"], capture_output=True,
                           text=True, cwd=ROOT, timeout=120)
     one_line_error(proc.returncode, proc.stderr, "speed = 1e-300", "86400")
+
+
+def test_a_subnormal_step_between_untimed_keyframes_repairs_without_a_warning(tmp_path,
+                                                                             capsys):
+    # found by the fuzz below: a step of 2.2e-313 rad overflowed the tangent / step
+    # ratio of the overshoot repair (a RuntimeWarning, a traceback under -W error)
+    rows = [ZERO, "[0, 0, 2.2250738585e-313, 0, 0, 0]", "[0, 0, 1.0, 0, 0, 0]"]
+    path = motion_file(tmp_path, [(None, row) for row in rows])
+    motion = load_motion(path)
+    for policy in (Policy(), Policy(retime=True, repair=True)):
+        pass_gate(motion, policy).to_dict()
+    code, out, err = cli("check", path, "--repair", capsys=capsys)
+    assert code in (0, 1) and "Traceback" not in err and "Warning" not in err, err
 
 
 def test_the_gate_applies_the_bounds_to_a_motion_built_in_python():

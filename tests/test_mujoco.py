@@ -39,10 +39,16 @@ def test_the_config_names_this_model(robot):
 
 
 def test_joints_and_ranges_equal_the_config(robot, model):
+    # the MJCF's joint ranges are the servos' published ranges (the config's servo.range);
+    # the config's joint limits are inside them by the range rule's margins
+    from trajgen.range_rule import servo_range
+
     names = [model.joint(i).name for i in range(model.njnt)]
     assert names == list(robot.joint_names)
     ranges = np.array([model.jnt_range[i] for i in range(model.njnt)])
-    assert np.array_equal(ranges[:, 0], robot.lower) and np.array_equal(ranges[:, 1], robot.upper)
+    low, high = servo_range(robot)
+    assert np.array_equal(ranges[:, 0], low) and np.array_equal(ranges[:, 1], high)
+    assert (ranges[:, 0] < robot.lower).all() and (robot.upper < ranges[:, 1]).all()
     assert all(model.jnt_limited)
 
 

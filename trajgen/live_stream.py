@@ -146,10 +146,21 @@ class LiveStreamer:
         #: (J,) rad: the latest measured pose (NaN before the first read)
         self.measured = np.full(len(self.joint_names), np.nan)
         self._thread = threading.Thread(target=self._run, name="trajgen-live", daemon=True)
+        self._heap = contextlib.nullcontext()
 
     # -- control from other threads ----------------------------------------------------
     def start(self) -> None:
-        self._thread.start()
+        # realtime: no full garbage collection of the session's heap between ticks.  The
+        # collection before the freeze (tens of ms to seconds in a big process) runs here,
+        # before the stream's clock starts, not in the streaming thread's first tick.
+        if not self.lockstep:
+            self._heap = frozen_heap()
+        self._heap.__enter__()
+        try:
+            self._thread.start()
+        except BaseException:
+            self._heap.__exit__(None, None, None)
+            raise
 
     def now_tick(self) -> int:
         """The tick due now: realtime, from the wall clock (the stream may not have asked
@@ -256,9 +267,7 @@ class LiveStreamer:
     def _run(self) -> None:
         try:
             self._schedule()
-            # realtime: no full garbage collection of the session's heap between ticks
-            with contextlib.nullcontext() if self.lockstep else frozen_heap():
-                self._loop()
+            self._loop()
         except BaseException as exc:          # a bug or an unexpected backend exception
             self.error = exc
             self.stopped = "fault"
@@ -267,6 +276,7 @@ class LiveStreamer:
             try:
                 self._finish()
             finally:
+                self._heap.__exit__(None, None, None)           # thawed (see start)
                 with self._cond:
                     self.finished = True
                     self._cond.notify_all()

@@ -155,6 +155,10 @@ def jerk_robot(tmp_path):
     return load_robot(robot_with_jerk(tmp_path))
 
 
+COMMANDS = 30
+
+
+@pytest.mark.realtime          # it times where commands run between ticks
 def test_a_realtime_mujoco_session_streams_under_fifo_and_commands_run_between_ticks(
         monkeypatch, jerk_robot):
     robot = jerk_robot
@@ -191,7 +195,9 @@ def test_a_realtime_mujoco_session_streams_under_fifo_and_commands_run_between_t
         worker_policy = os.sched_getscheduler(worker)
         worker_nice = os.getpriority(os.PRIO_PROCESS, worker)
         mine = os.getpriority(os.PRIO_PROCESS, 0)
-        for k in range(12):
+        # 30 commands: the median of 12 fell to 0.5-0.64 one run in four on a noisy
+        # machine (a few commands meeting a stall), the old code's as well as this one's
+        for k in range(COMMANDS):
             arm.follow(mid + 0.05 * np.sin(k / 3 + np.arange(6)))
             time.sleep(1 / 30)
         after = policy_of()
@@ -206,14 +212,14 @@ def test_a_realtime_mujoco_session_streams_under_fifo_and_commands_run_between_t
         assert stream == (FIFO, sched.priority)
         assert set(seen) == {0.0}              # its sleep ends on time: no spin
         # each command ran just below the stream, holding the lock it needs
-        assert commands == [(FIFO, sched.priority - 1)] * 12
+        assert commands == [(FIFO, sched.priority - 1)] * COMMANDS
         # ... checked and its plan read right after a tick was sent, the stream asleep
         # to its next deadline (at a random instant the median would be ~0.45 period)
-        assert len(readings) >= 12                # a plan made again reads one more
+        assert len(readings) >= COMMANDS                # a plan made again reads one more
         assert np.median(starts) > 0.65 and np.median(readings) > 0.65, (starts, readings)
     else:
         assert stream == (os.SCHED_OTHER, 0) and set(seen) == {0.001}
-        assert commands == [(os.SCHED_OTHER, 0)] * 12
+        assert commands == [(os.SCHED_OTHER, 0)] * COMMANDS
     assert arm.result.stopped == "done"
 
 
@@ -301,7 +307,8 @@ def test_a_realtime_stream_runs_with_the_heap_frozen_and_thaws_it_at_the_end(jer
 
     assert gc.get_freeze_count() == 0
     backend = MujocoBackend(jerk_robot, rate_hz=500, clock=clock)
-    with live(backend, jerk_robot, planning_process=False) as arm:
+    # max_gap_s: the point is the freeze, not a stall-free stream on a loaded machine
+    with live(backend, jerk_robot, planning_process=False, max_gap_s=1.0) as arm:
         arm.wait(20)
         during = gc.get_freeze_count()
     assert arm.result.stopped == "done"

@@ -194,7 +194,7 @@ def servo_range(robot) -> tuple[np.ndarray, np.ndarray]:
             lo.append(-np.inf)
             hi.append(np.inf)
         else:
-            a, b = j.servo.range or (j.lower, j.upper)
+            a, b = j.servo_span
             lo.append(a)
             hi.append(b)
     return np.array(lo, dtype=float), np.array(hi, dtype=float)

@@ -162,6 +162,13 @@ class Joint:
     #: N m/rad: the servo's position-loop stiffness (None: not measured)
     stiffness: float | None = None
 
+    @property
+    def servo_span(self) -> tuple[float, float]:
+        """(min, max) rad: the goals its servo takes in Position mode, its Min/Max
+        Position Limit (the servo's ``range``, else the joint's [lower, upper])."""
+        span = None if self.servo is None else self.servo.range
+        return (self.lower, self.upper) if span is None else span
+
 
 @dataclass(frozen=True)
 class Bus:

@@ -103,9 +103,8 @@ def servo_modes(joints: Sequence[Joint], indices: Sequence[int], models: Sequenc
     the joint's range where it gives none; the Extended Position goal range otherwise) and Goal Current in the model's units
     (None but in current-based position mode).  A ConfigError at
     ``joints[i].servo.mode`` / ``.goal_current`` for what the model cannot do."""
-    spans = [joints[i].servo.range or (joints[i].lower, joints[i].upper) for i in indices]
-    lower = np.array([a for a, _ in spans])
-    upper = np.array([b for _, b in spans])
+    lower, upper = np.array([joints[i].servo_span for i in indices],
+                            dtype=float).reshape(-1, 2).T
     lo, hi = ticks.tick_range(lower, upper)
     tick_lo, tick_hi = lo.copy(), hi.copy()
     currents: list[int | None] = []

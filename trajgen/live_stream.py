@@ -146,7 +146,7 @@ class LiveStreamer:
         #: (J,) rad: the latest measured pose (NaN before the first read)
         self.measured = np.full(len(self.joint_names), np.nan)
         self._thread = threading.Thread(target=self._run, name="trajgen-live", daemon=True)
-        self._heap = contextlib.nullcontext()
+        self._heap = contextlib.ExitStack()     # what start() holds until the thread ends
 
     # -- control from other threads ----------------------------------------------------
     def start(self) -> None:
@@ -154,12 +154,11 @@ class LiveStreamer:
         # collection before the freeze (tens of ms to seconds in a big process) runs here,
         # before the stream's clock starts, not in the streaming thread's first tick.
         if not self.lockstep:
-            self._heap = frozen_heap()
-        self._heap.__enter__()
+            self._heap.enter_context(frozen_heap())
         try:
             self._thread.start()
         except BaseException:
-            self._heap.__exit__(None, None, None)
+            self._heap.close()
             raise
 
     def now_tick(self) -> int:
@@ -276,7 +275,7 @@ class LiveStreamer:
             try:
                 self._finish()
             finally:
-                self._heap.__exit__(None, None, None)           # thawed (see start)
+                self._heap.close()                              # thawed (see start)
                 with self._cond:
                     self.finished = True
                     self._cond.notify_all()
